@@ -1,0 +1,31 @@
+//! Road geometry for lanekeep.
+//!
+//! A track is an open route from a start to a target, written as a TOML file of road
+//! geometry elements (straights, circular arcs and clothoid transitions, the elements road
+//! design and OpenDRIVE use) plus the road's cross-section and markings; see [`format`] for
+//! the file format. [`Track`] validates it (unknown keys, non-finite or non-positive numbers,
+//! radii the car cannot turn, self-crossing routes, each with the file and element named),
+//! samples the centre line by arc length, and answers point queries. [`Projector`] turns a
+//! car pose into Frenet coordinates: arc length, lateral offset from the right-lane centre,
+//! heading error and curvature, exact on arcs and clothoids and cheap enough to run every
+//! physics step.
+//!
+//! Conventions: metres and radians; x east, y north; headings counter-clockwise from +x;
+//! lateral offsets and curvatures positive to the left. Traffic is right-hand: the car
+//! drives in the lane right of the centre line, whose centre is at lateral offset
+//! `-lane_width / 2` from the centre line.
+
+pub mod error;
+pub mod format;
+pub mod frenet;
+pub mod geometry;
+mod index;
+mod track;
+
+pub use error::{Result, TrackError};
+pub use format::{
+    Direction, ElementKind, ElementSpec, MarkingSpec, RoadSpec, StartSpec, TrackSpec,
+};
+pub use frenet::{Frenet, Projector};
+pub use geometry::{CurvePoint, wrap_angle};
+pub use track::{DEFAULT_SAMPLE_SPACING_M, Limits, PlacedElement, Sample, Track};
