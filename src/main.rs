@@ -1,1 +1,104 @@
-fn main() {}
+//! `lanekeep`: the command-line front end of the lane-keeping simulator.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand, ValueEnum};
+
+mod bench;
+mod drive;
+mod output;
+mod track_cmd;
+
+/// Headless, deterministic lane-keeping simulator with an imitation-learning loop.
+///
+/// Tracks are TOML files of straights, arcs and clothoids (see tracks/ and the README);
+/// the car is a rapier3d ray-cast vehicle held at 20 km/h; the expert is a pure-pursuit
+/// controller with privileged state that stands in for the thesis's human driver.
+#[derive(Debug, Parser)]
+#[command(name = "lanekeep", version, about, long_about = None, propagate_version = true)]
+struct Cli {
+    /// Log level for diagnostics on stderr (error, warn, info, debug, trace); also RUST_LOG.
+    #[arg(long, global = true, default_value = "warn")]
+    log: String,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Inspect and draw track files.
+    #[command(subcommand)]
+    Track(TrackCommand),
+    /// Drive tracks with a driver and report distance driven per run (the thesis's table).
+    Drive(drive::DriveArgs),
+    /// Measure simulator speed (physics steps per second, real-time factor of expert runs).
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Debug, Subcommand)]
+enum TrackCommand {
+    /// Validate track files and print length, tightest radius, elements and turning.
+    Info {
+        /// Track files (TOML).
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        /// Print JSON (an object per file; an array for several files).
+        #[arg(long)]
+        json: bool,
+    },
+    /// Draw a track's bird's-eye view to PNG or SVG.
+    Map {
+        /// Track file (TOML).
+        file: PathBuf,
+        /// Output image; the extension (.png or .svg) picks the format.
+        #[arg(long, short)]
+        out: PathBuf,
+        /// Image width in pixels.
+        #[arg(long, default_value_t = 1400)]
+        width: u32,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum BenchCommand {
+    /// Physics steps per second for one car, and the real-time factor of one expert run
+    /// over each track (no rendering). Reports medians over repeats.
+    Sim(bench::SimBenchArgs),
+}
+
+/// Which driver steers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum DriverKind {
+    /// The pure-pursuit expert (privileged pose and lane centre line).
+    Expert,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(&cli.log));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .init();
+    let result = match cli.command {
+        Command::Track(TrackCommand::Info { files, json }) => track_cmd::info(&files, json),
+        Command::Track(TrackCommand::Map { file, out, width }) => {
+            track_cmd::map(&file, &out, width)
+        }
+        Command::Drive(args) => drive::run(&args),
+        Command::Bench(BenchCommand::Sim(args)) => bench::sim(&args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            for cause in e.chain().skip(1) {
+                eprintln!("  caused by: {cause}");
+            }
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,33 @@
+//! The one error type of the report crate.
+
+use std::path::PathBuf;
+
+/// Failures writing reports.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// Writing or renaming an output file failed.
+    #[error("{path}: cannot write: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// Drawing failed (plotters or the PNG encoder).
+    #[error("{path}: cannot draw: {message}")]
+    Draw {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+    /// The output name has an extension we cannot write.
+    #[error("{path}: unsupported image format (use .png or .svg)")]
+    Format {
+        /// The file.
+        path: PathBuf,
+    },
+}
+
+/// Result alias of the report crate.
+pub type Result<T, E = ReportError> = std::result::Result<T, E>;

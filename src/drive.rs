@@ -1,0 +1,267 @@
+//! `lanekeep drive`: runs a driver over tracks, writes the thesis-style table, `runs.json`,
+//! trajectories and maps.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use lanekeep_report::{MapOptions, MapPath, write_atomic, write_map};
+use lanekeep_sim::{Driver, EndReason, PurePursuit, RunRecord, SimConfig, run_episode, seed};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::DriverKind;
+use crate::output::{NamedTrack, ensure_dir, load_sim_config, load_tracks, write_json};
+
+/// Arguments of `lanekeep drive`.
+#[derive(Debug, Args)]
+pub struct DriveArgs {
+    /// Who steers.
+    #[arg(long, value_enum, default_value_t = DriverKind::Expert)]
+    pub driver: DriverKind,
+    /// Track files to drive, in table order (repeat the flag).
+    #[arg(long = "track", required = true)]
+    pub tracks: Vec<PathBuf>,
+    /// Runs per track (each with its own seed stream).
+    #[arg(long, default_value_t = 3)]
+    pub runs: u32,
+    /// Experiment seed; each run's seed derives from it, the track's name and the run number.
+    #[arg(long, default_value_t = 20180423)]
+    pub seed: u64,
+    /// Output folder (created if missing; files in it are replaced atomically).
+    #[arg(long, short)]
+    pub out: PathBuf,
+    /// Simulator config (TOML: rates, speed, vehicle, noise); defaults otherwise.
+    #[arg(long)]
+    pub sim_config: Option<PathBuf>,
+    /// Parallel runs (0: one per core). Results do not depend on it.
+    #[arg(long, default_value_t = 0)]
+    pub jobs: usize,
+    /// Pure-pursuit look-ahead, metres.
+    #[arg(long, default_value_t = 6.0)]
+    pub lookahead: f64,
+}
+
+/// One line of `runs.json`.
+#[derive(Debug, Serialize)]
+struct RunRow<'a> {
+    track: &'a str,
+    run: u32,
+    seed: u64,
+    driver: &'a str,
+    distance_m: f64,
+    progress_m: f64,
+    track_length_m: f64,
+    finished: bool,
+    end: EndReason,
+    end_s_m: f64,
+    end_x_m: f64,
+    end_y_m: f64,
+    duration_s: f64,
+    max_abs_lateral_m: f64,
+    mean_abs_lateral_m: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct Resolved<'a> {
+    driver: &'a str,
+    tracks: Vec<String>,
+    runs: u32,
+    seed: u64,
+    lookahead_m: f64,
+    sim: &'a SimConfig,
+}
+
+fn make_driver(kind: DriverKind, args: &DriveArgs) -> Box<dyn Driver + Send> {
+    match kind {
+        DriverKind::Expert => Box::new(PurePursuit::new(args.lookahead, 0.1)),
+    }
+}
+
+/// `lanekeep drive`.
+pub fn run(args: &DriveArgs) -> Result<()> {
+    if args.runs == 0 {
+        anyhow::bail!("--runs must be at least 1");
+    }
+    if !(args.lookahead.is_finite() && args.lookahead > 0.5) {
+        anyhow::bail!(
+            "--lookahead must be a number above 0.5 m, got {}",
+            args.lookahead
+        );
+    }
+    let tracks = load_tracks(&args.tracks)?;
+    let cfg = load_sim_config(args.sim_config.as_deref())?;
+    ensure_dir(&args.out)?;
+    let traj_dir = args.out.join("trajectories");
+    ensure_dir(&traj_dir)?;
+    let driver_name = make_driver(args.driver, args).name().to_string();
+    write_json(
+        &args.out.join("config.json"),
+        &Resolved {
+            driver: &driver_name,
+            tracks: args
+                .tracks
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect(),
+            runs: args.runs,
+            seed: args.seed,
+            lookahead_m: args.lookahead,
+            sim: &cfg,
+        },
+    )?;
+
+    let jobs: Vec<(usize, u32)> = (0..tracks.len())
+        .flat_map(|t| (1..=args.runs).map(move |r| (t, r)))
+        .collect();
+    let bar = ProgressBar::new(jobs.len() as u64).with_style(
+        ProgressStyle::with_template(
+            "{prefix} [{bar:30}] {pos}/{len} runs, {elapsed} elapsed, ~{eta} left",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    bar.set_prefix("driving");
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.jobs)
+        .build()
+        .context("cannot start worker threads")?;
+    let records: Vec<RunRecord> = pool.install(|| {
+        jobs.par_iter()
+            .map(|&(t, r)| {
+                let nt = &tracks[t];
+                let mut d = make_driver(args.driver, args);
+                let rec = run_episode(
+                    &nt.track,
+                    &cfg,
+                    &mut *d,
+                    seed::run_seed(args.seed, &nt.stem, r),
+                );
+                bar.inc(1);
+                rec
+            })
+            .collect::<Result<Vec<_>, _>>()
+    })?;
+    bar.finish_and_clear();
+
+    let rows: Vec<RunRow> = jobs
+        .iter()
+        .zip(&records)
+        .map(|(&(t, r), rec)| RunRow {
+            track: &tracks[t].stem,
+            run: r,
+            seed: rec.seed,
+            driver: &driver_name,
+            distance_m: rec.distance_m,
+            progress_m: rec.progress_m,
+            track_length_m: tracks[t].track.length(),
+            finished: rec.finished,
+            end: rec.end,
+            end_s_m: rec.end_s,
+            end_x_m: rec.end_x,
+            end_y_m: rec.end_y,
+            duration_s: rec.duration_s,
+            max_abs_lateral_m: rec.max_abs_lateral_m,
+            mean_abs_lateral_m: rec.mean_abs_lateral_m,
+        })
+        .collect();
+    write_json(&args.out.join("runs.json"), &rows)?;
+    for (&(t, r), rec) in jobs.iter().zip(&records) {
+        let path = traj_dir.join(format!("{}-run{r}.csv", tracks[t].stem));
+        write_atomic(&path, trajectory_csv(rec).as_bytes())?;
+    }
+    for (t, nt) in tracks.iter().enumerate() {
+        let paths: Vec<MapPath> = jobs
+            .iter()
+            .zip(&records)
+            .filter(|((tt, _), _)| *tt == t)
+            .map(|(&(_, r), rec)| MapPath {
+                label: format!("run {r}: {}, {:.0} m", rec.end.as_str(), rec.distance_m),
+                points: rec.trajectory.iter().map(|p| (p.x, p.y)).collect(),
+                failed: !rec.finished,
+            })
+            .collect();
+        let opts = MapOptions {
+            title: Some(format!(
+                "{}: {} x{}, seed {}, {:.0} m",
+                nt.stem,
+                driver_name,
+                args.runs,
+                args.seed,
+                nt.track.length()
+            )),
+            ..MapOptions::default()
+        };
+        write_map(
+            &nt.track,
+            &paths,
+            &opts,
+            &args.out.join(format!("map-{}.png", nt.stem)),
+        )?;
+    }
+    let table = table_markdown(&tracks, args.runs, &rows);
+    write_atomic(&args.out.join("table.md"), table.as_bytes())?;
+    crate::output::print_out(&format!(
+        "{table}\nwrote {}/ (runs.json, table.md, config.json, trajectories/, map-*.png)\n",
+        args.out.display()
+    ))?;
+    Ok(())
+}
+
+fn trajectory_csv(rec: &RunRecord) -> String {
+    let mut s = String::from(
+        "t_s,x_m,y_m,yaw_rad,speed_mps,s_m,lateral_m,heading_error_rad,steer,wheel_angle_rad,odometer_m\n",
+    );
+    for p in &rec.trajectory {
+        // `{}` prints the shortest representation that round-trips, so the CSV is exact.
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{},{},{},{},{},{}",
+            p.t,
+            p.x,
+            p.y,
+            p.yaw,
+            p.speed,
+            p.s,
+            p.lateral,
+            p.heading_error,
+            p.steer,
+            p.wheel_angle,
+            p.odometer
+        );
+    }
+    s
+}
+
+/// The thesis's table 3.1 layout: one row per run, distance driven and finished per track.
+fn table_markdown(tracks: &[NamedTrack], runs: u32, rows: &[RunRow]) -> String {
+    let mut s = String::from("| Run |");
+    let mut sep = String::from("|---|");
+    for t in tracks {
+        let _ = write!(s, " {} distance driven (m) | {} finished |", t.stem, t.stem);
+        sep.push_str("---:|:---:|");
+    }
+    s.push('\n');
+    s.push_str(&sep);
+    s.push('\n');
+    for r in 1..=runs {
+        let _ = write!(s, "| Run {r} |");
+        for t in tracks {
+            match rows.iter().find(|row| row.track == t.stem && row.run == r) {
+                Some(row) => {
+                    let fin = if row.finished {
+                        "yes".to_string()
+                    } else {
+                        format!("no ({})", row.end.as_str())
+                    };
+                    let _ = write!(s, " {:.1} | {fin} |", row.distance_m);
+                }
+                None => s.push_str(" - | - |"),
+            }
+        }
+        s.push('\n');
+    }
+    s
+}
