@@ -21,8 +21,8 @@ pub struct DriveArgs {
     /// Who steers.
     #[arg(long, value_enum, default_value_t = DriverKind::Expert)]
     pub driver: DriverKind,
-    /// Track files to drive, in table order (repeat the flag).
-    #[arg(long = "track", required = true)]
+    /// Track files to drive, in table order (repeat the flag); the thesis's three by default.
+    #[arg(long = "track", default_values = ["tracks/train1.toml", "tracks/train2.toml", "tracks/test.toml"])]
     pub tracks: Vec<PathBuf>,
     /// Runs per track (each with its own seed stream).
     #[arg(long, default_value_t = 3)]

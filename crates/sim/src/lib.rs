@@ -14,6 +14,19 @@
 //! from it by name ([`seed`]).
 //!
 //! Drivers implement [`Driver`]; the scripted expert is [`PurePursuit`].
+//!
+//! ```
+//! use std::path::Path;
+//! use lanekeep_sim::{PurePursuit, SimConfig, run_episode, seed};
+//! use lanekeep_track::{Limits, Track};
+//!
+//! let text = "[[element]]\ntype = \"straight\"\nlength_m = 60.0\n";
+//! let track = Track::from_toml_str(text, Path::new("straight.toml"), &Limits::default()).unwrap();
+//! let run = run_episode(&track, &SimConfig::default(), &mut PurePursuit::default(),
+//!                       seed::run_seed(20180423, "straight", 1)).unwrap();
+//! assert!(run.finished);
+//! assert!(run.max_abs_lateral_m < 0.5);
+//! ```
 
 pub mod config;
 pub mod driver;

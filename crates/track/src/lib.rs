@@ -14,6 +14,33 @@
 //! lateral offsets and curvatures positive to the left. Traffic is right-hand: the car
 //! drives in the lane right of the centre line, whose centre is at lateral offset
 //! `-lane_width / 2` from the centre line.
+//!
+//! ```
+//! use std::path::Path;
+//! use lanekeep_track::{Limits, Projector, Track};
+//!
+//! let text = r#"
+//! [[element]]
+//! type = "straight"
+//! length_m = 50.0
+//!
+//! [[element]]
+//! type = "arc"
+//! radius_m = 40.0
+//! direction = "left"
+//! angle_deg = 90.0
+//! "#;
+//! let track = Track::from_toml_str(text, Path::new("example.toml"), &Limits::default())?;
+//! assert!((track.length() - (50.0 + 40.0 * std::f64::consts::FRAC_PI_2)).abs() < 1e-9);
+//!
+//! // A car 20 m along, 0.3 m left of the right-lane centre, pointing 2 degrees left.
+//! let (x, y) = track.offset_point(20.0, track.right_lane_offset() + 0.3);
+//! let f = Projector::new().project(&track, x, y, 2f64.to_radians());
+//! assert!((f.s - 20.0).abs() < 1e-9);
+//! assert!((f.lateral_offset - 0.3).abs() < 1e-9);
+//! assert!((f.heading_error - 2f64.to_radians()).abs() < 1e-9);
+//! # Ok::<(), lanekeep_track::TrackError>(())
+//! ```
 
 pub mod error;
 pub mod format;

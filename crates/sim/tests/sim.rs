@@ -1,0 +1,282 @@
+//! Simulator behaviour: determinism, vehicle physics, end conditions, the expert.
+
+use std::path::{Path, PathBuf};
+
+use lanekeep_sim::{
+    CarWorld, Constant, Driver, EndReason, Mixture, NoiseConfig, Observation, Pose2, PurePursuit,
+    RunRecord, SimConfig, run_episode, seed,
+};
+use lanekeep_track::Track;
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn fixture(name: &str) -> Track {
+    Track::load(repo().join(format!("tests/fixtures/{name}.toml"))).unwrap()
+}
+
+fn expert_run(track: &Track, cfg: &SimConfig, seed: u64) -> RunRecord {
+    run_episode(track, cfg, &mut PurePursuit::default(), seed).unwrap()
+}
+
+fn bits(r: &RunRecord) -> Vec<u64> {
+    r.trajectory
+        .iter()
+        .flat_map(|p| {
+            [
+                p.t,
+                p.x,
+                p.y,
+                p.yaw,
+                p.speed,
+                p.s,
+                p.lateral,
+                p.heading_error,
+                p.steer,
+                p.wheel_angle,
+                p.odometer,
+            ]
+        })
+        .map(f64::to_bits)
+        .chain([r.distance_m.to_bits(), r.max_abs_lateral_m.to_bits()])
+        .collect()
+}
+
+#[test]
+fn same_seed_is_bit_identical_and_another_seed_differs() {
+    let t = fixture("short_curves");
+    let cfg = SimConfig::default();
+    let a = expert_run(&t, &cfg, 42);
+    let b = expert_run(&t, &cfg, 42);
+    assert_eq!(bits(&a), bits(&b));
+    assert!(a.trajectory.len() > 100);
+    let c = expert_run(&t, &cfg, 43);
+    assert_ne!(bits(&a), bits(&c));
+    // Determinism does not depend on threads: the same run on another thread.
+    let t2 = t.clone();
+    let d = std::thread::spawn(move || expert_run(&t2, &SimConfig::default(), 42))
+        .join()
+        .unwrap();
+    assert_eq!(bits(&a), bits(&d));
+}
+
+#[test]
+fn without_noise_every_seed_gives_the_same_run() {
+    let t = fixture("short_curves");
+    let cfg = SimConfig {
+        noise: NoiseConfig::none(),
+        ..SimConfig::default()
+    };
+    assert_eq!(
+        bits(&expert_run(&t, &cfg, 1)),
+        bits(&expert_run(&t, &cfg, 2))
+    );
+}
+
+#[test]
+fn seeded_start_perturbation_stays_within_its_bounds() {
+    let t = fixture("short_straight");
+    let cfg = SimConfig::default();
+    let mut offsets = Vec::new();
+    for s in 0..20 {
+        let r = expert_run(&t, &cfg, seed::run_seed(7, "short_straight", s));
+        let p0 = r.trajectory[0];
+        assert!(p0.lateral.abs() <= cfg.noise.start_lateral_max_m + 1e-9);
+        assert!(p0.heading_error.abs() <= cfg.noise.start_heading_max_deg.to_radians() + 1e-9);
+        offsets.push(p0.lateral);
+    }
+    let spread = offsets.iter().cloned().fold(f64::MIN, f64::max)
+        - offsets.iter().cloned().fold(f64::MAX, f64::min);
+    assert!(spread > 0.1, "start offsets barely vary: {offsets:?}");
+}
+
+#[test]
+fn speed_is_held_and_yaw_rate_matches_the_bicycle_model() {
+    let cfg = SimConfig::default();
+    let mut car = CarWorld::new(
+        &cfg,
+        Pose2 {
+            x: 0.0,
+            y: 0.0,
+            yaw: 0.0,
+        },
+        (-200.0, -200.0, 200.0, 200.0),
+    );
+    let steer = 0.25;
+    for _ in 0..600 {
+        car.step(steer);
+    }
+    let v = car.forward_speed();
+    assert!(
+        (v - cfg.speed_mps()).abs() < 0.03 * cfg.speed_mps(),
+        "speed {v}"
+    );
+    let delta = car.wheel_angle();
+    assert!((delta - steer * 30f64.to_radians()).abs() < 1e-9);
+    let expect = v * delta.tan() / cfg.vehicle.wheelbase_m;
+    let got = car.yaw_rate();
+    assert!(
+        (got - expect).abs() < 0.05 * expect,
+        "yaw rate {got} vs {expect}"
+    );
+    // Positive steering turns left (counter-clockwise).
+    assert!(car.pose().yaw > 0.5);
+}
+
+#[test]
+fn steering_is_rate_limited() {
+    let cfg = SimConfig::default();
+    let mut car = CarWorld::new(
+        &cfg,
+        Pose2 {
+            x: 0.0,
+            y: 0.0,
+            yaw: 0.0,
+        },
+        (-50.0, -50.0, 50.0, 50.0),
+    );
+    car.step(1.0);
+    let per_step = cfg.vehicle.max_steer_rate_deg_s.to_radians() / f64::from(cfg.physics_hz);
+    assert!((car.wheel_angle() - per_step).abs() < 1e-12);
+}
+
+#[test]
+fn steering_left_ends_in_the_opposite_lane_right_goes_off_road() {
+    let t = fixture("short_straight");
+    let cfg = SimConfig::default();
+    let r = run_episode(&t, &cfg, &mut Constant(0.3), 1).unwrap();
+    assert_eq!(r.end, EndReason::OppositeLane);
+    assert!(!r.finished && r.distance_m < 40.0);
+    let last = r.trajectory.last().unwrap();
+    assert!(last.lateral > 1.75, "ended at lateral {}", last.lateral);
+    let r = run_episode(&t, &cfg, &mut Constant(-0.3), 1).unwrap();
+    assert_eq!(r.end, EndReason::OffRoad);
+    assert!((r.end_s - r.trajectory.last().unwrap().s).abs() < 1e-12);
+}
+
+#[test]
+fn a_run_out_of_time_is_a_timeout() {
+    let t = fixture("short_straight");
+    let cfg = SimConfig {
+        timeout_factor: 0.01,
+        ..SimConfig::default()
+    };
+    let r = expert_run(&t, &cfg, 1);
+    assert_eq!(r.end, EndReason::Timeout);
+    // 0.01 * 120 m / 5.56 m/s + 10 s.
+    assert!((r.duration_s - 10.216).abs() < 0.2, "{}", r.duration_s);
+}
+
+#[test]
+fn odometer_counts_zigzag_progress_does_not() {
+    let t = fixture("short_straight");
+    let cfg = SimConfig::default();
+    let straight = expert_run(&t, &cfg, 1);
+    assert!(straight.finished);
+    assert!((straight.progress_m - t.length()).abs() < 1e-9);
+    assert!(
+        (straight.distance_m - t.length()).abs() < 1.0,
+        "{}",
+        straight.distance_m
+    );
+    // A weaving driver covers more ground for the same progress.
+    struct Weave(PurePursuit);
+    impl Driver for Weave {
+        fn name(&self) -> &str {
+            "weave"
+        }
+        fn steer(&mut self, obs: &Observation<'_>) -> f64 {
+            self.0.command(obs) + 0.15 * (obs.time_s * 1.5).sin()
+        }
+    }
+    let w = run_episode(&t, &cfg, &mut Weave(PurePursuit::default()), 1).unwrap();
+    assert!(w.finished, "{:?}", w.end);
+    assert!(
+        w.distance_m > straight.distance_m + 0.05,
+        "{} vs {}",
+        w.distance_m,
+        straight.distance_m
+    );
+    assert!(w.max_abs_lateral_m > straight.max_abs_lateral_m);
+}
+
+#[test]
+fn mixture_with_beta_one_or_zero_is_one_driver() {
+    let t = fixture("short_curves");
+    let cfg = SimConfig::default();
+    let pure = expert_run(&t, &cfg, 5);
+    let mut m = Mixture::new(
+        PurePursuit::default(),
+        Constant(0.4),
+        1.0,
+        seed::stream(5, "beta"),
+    );
+    assert_eq!(
+        bits(&run_episode(&t, &cfg, &mut m, 5).unwrap()),
+        bits(&pure)
+    );
+    let mut m = Mixture::new(
+        Constant(0.4),
+        PurePursuit::default(),
+        0.0,
+        seed::stream(5, "beta"),
+    );
+    assert_eq!(
+        bits(&run_episode(&t, &cfg, &mut m, 5).unwrap()),
+        bits(&pure)
+    );
+    let mut m = Mixture::new(
+        PurePursuit::default(),
+        Constant(0.4),
+        0.5,
+        seed::stream(5, "beta"),
+    );
+    assert_ne!(
+        bits(&run_episode(&t, &cfg, &mut m, 5).unwrap()),
+        bits(&pure)
+    );
+}
+
+#[test]
+fn expert_finishes_the_fixtures_close_to_the_lane_centre() {
+    let cfg = SimConfig::default();
+    for name in ["short_curves", "short_straight"] {
+        let t = fixture(name);
+        for run in 1..=3 {
+            let r = expert_run(&t, &cfg, seed::run_seed(20180423, name, run));
+            assert!(r.finished, "{name} run {run}: {:?} at {}", r.end, r.end_s);
+            assert!(
+                r.max_abs_lateral_m < 0.5,
+                "{name} run {run}: {}",
+                r.max_abs_lateral_m
+            );
+        }
+    }
+}
+
+/// The three thesis tracks, three seeded runs each: the expert finishes all of them
+/// within half a metre of the lane centre.
+#[test]
+fn expert_finishes_the_thesis_tracks_in_every_run() {
+    let cfg = SimConfig::default();
+    for name in ["train1", "train2", "test"] {
+        let t = Track::load(repo().join(format!("tracks/{name}.toml"))).unwrap();
+        for run in 1..=3 {
+            let r = expert_run(&t, &cfg, seed::run_seed(20180423, name, run));
+            assert!(
+                r.finished,
+                "{name} run {run}: {:?} at s = {}",
+                r.end, r.end_s
+            );
+            assert!(
+                r.max_abs_lateral_m < 0.5,
+                "{name} run {run}: {}",
+                r.max_abs_lateral_m
+            );
+            // Distance driven is within 1 % of the route (the car cuts or widens curves a
+            // little, as a human would).
+            assert!((r.distance_m - t.length()).abs() < 0.01 * t.length());
+        }
+    }
+}

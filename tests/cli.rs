@@ -1,0 +1,244 @@
+//! End-to-end tests of the `lanekeep` binary.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn lanekeep(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_lanekeep"))
+        .args(args)
+        .current_dir(repo())
+        .output()
+        .expect("run lanekeep")
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = lanekeep(args);
+    assert!(
+        out.status.success(),
+        "lanekeep {args:?} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("lanekeep-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn drive(out: &Path, jobs: &str) -> serde_json::Value {
+    let o = out.to_str().unwrap();
+    let stdout = ok(&[
+        "drive",
+        "--driver",
+        "expert",
+        "--track",
+        "tests/fixtures/short_curves.toml",
+        "--track",
+        "tests/fixtures/short_straight.toml",
+        "--runs",
+        "2",
+        "--seed",
+        "20180423",
+        "--jobs",
+        jobs,
+        "--out",
+        o,
+    ]);
+    assert!(
+        stdout.contains("| Run 1 |") && stdout.contains("short_curves distance driven (m)"),
+        "{stdout}"
+    );
+    serde_json::from_str(&std::fs::read_to_string(out.join("runs.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn drive_writes_runs_json_trajectories_and_maps() {
+    let out = tmp("drive");
+    let runs = drive(&out, "1");
+    let runs = runs.as_array().unwrap();
+    assert_eq!(runs.len(), 4);
+    for (i, r) in runs.iter().enumerate() {
+        let track = if i < 2 {
+            "short_curves"
+        } else {
+            "short_straight"
+        };
+        assert_eq!(r["track"], track);
+        assert_eq!(r["run"], (i % 2 + 1) as u64);
+        assert!(r["seed"].as_u64().is_some());
+        assert_eq!(r["finished"], true);
+        assert_eq!(r["end"], "finished");
+        for key in ["distance_m", "progress_m", "max_abs_lateral_m"] {
+            assert!(r[key].as_f64().unwrap() >= 0.0, "{key}");
+        }
+        assert!(r["max_abs_lateral_m"].as_f64().unwrap() < 0.5);
+        let csv =
+            std::fs::read_to_string(out.join(format!("trajectories/{track}-run{}.csv", i % 2 + 1)))
+                .unwrap();
+        assert!(csv.starts_with("t_s,x_m,y_m,"));
+        assert!(csv.lines().count() > 100);
+    }
+    // Different runs got different seeds.
+    assert_ne!(runs[0]["seed"], runs[1]["seed"]);
+    for t in ["short_curves", "short_straight"] {
+        let png = std::fs::read(out.join(format!("map-{t}.png"))).unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    }
+    let cfg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("config.json")).unwrap()).unwrap();
+    assert_eq!(cfg["seed"], 20180423);
+    assert_eq!(cfg["sim"]["speed_kmh"], 20.0);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn parallel_and_serial_runs_give_identical_results() {
+    let (a, b) = (tmp("serial"), tmp("parallel"));
+    drive(&a, "1");
+    drive(&b, "2");
+    for f in [
+        "runs.json",
+        "trajectories/short_curves-run2.csv",
+        "trajectories/short_straight-run1.csv",
+    ] {
+        assert_eq!(
+            std::fs::read(a.join(f)).unwrap(),
+            std::fs::read(b.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&a);
+    let _ = std::fs::remove_dir_all(&b);
+}
+
+#[test]
+fn track_info_json_has_length_and_min_radius() {
+    let v: serde_json::Value =
+        serde_json::from_str(&ok(&["track", "info", "tracks/test.toml", "--json"])).unwrap();
+    assert!((v["length_m"].as_f64().unwrap() - 1939.0).abs() < 1.0);
+    assert!((v["min_radius_m"].as_f64().unwrap() - 22.0).abs() < 1e-9);
+    let v: serde_json::Value = serde_json::from_str(&ok(&[
+        "track",
+        "info",
+        "tracks/train1.toml",
+        "tracks/train2.toml",
+        "--json",
+    ]))
+    .unwrap();
+    assert_eq!(v.as_array().unwrap().len(), 2);
+    let text = ok(&["track", "info", "tracks/train2.toml"]);
+    assert!(text.contains("length            1448.0 m"), "{text}");
+}
+
+#[test]
+fn track_map_writes_an_image_of_the_right_shape() {
+    let out = tmp("map");
+    let png = out.join("map.png");
+    ok(&[
+        "track",
+        "map",
+        "tracks/train1.toml",
+        "--out",
+        png.to_str().unwrap(),
+        "--width",
+        "800",
+    ]);
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    // IHDR width is bytes 16..20.
+    assert_eq!(u32::from_be_bytes(bytes[16..20].try_into().unwrap()), 800);
+    let svg = out.join("map.svg");
+    ok(&[
+        "track",
+        "map",
+        "tracks/train1.toml",
+        "--out",
+        svg.to_str().unwrap(),
+    ]);
+    assert!(std::fs::read_to_string(&svg).unwrap().contains("<svg"));
+    let bad = lanekeep(&[
+        "track",
+        "map",
+        "tracks/train1.toml",
+        "--out",
+        out.join("m.gif").to_str().unwrap(),
+    ]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("use .png or .svg"));
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn bad_input_fails_with_a_message_naming_the_file() {
+    let dir = tmp("bad");
+    let bad = dir.join("broken.toml");
+    std::fs::write(&bad, "[[element]]\ntype = \"straight\"\nlength_m = -1.0\n").unwrap();
+    let out = lanekeep(&["track", "info", bad.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("broken.toml") && err.contains("element #1") && err.contains("positive"),
+        "{err}"
+    );
+
+    let out = lanekeep(&[
+        "drive",
+        "--track",
+        "tracks/nope.toml",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("tracks/nope.toml"));
+
+    let cfg = dir.join("sim.toml");
+    std::fs::write(&cfg, "decision_hz = 7\n").unwrap();
+    let out = lanekeep(&[
+        "drive",
+        "--track",
+        "tests/fixtures/short_straight.toml",
+        "--sim-config",
+        cfg.to_str().unwrap(),
+        "--out",
+        dir.join("o").to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("sim.toml") && err.contains("decision_hz"),
+        "{err}"
+    );
+    std::fs::write(&cfg, "speed_kmh = 20.0\ncolour = 1\n").unwrap();
+    let out = lanekeep(&[
+        "drive",
+        "--track",
+        "tests/fixtures/short_straight.toml",
+        "--sim-config",
+        cfg.to_str().unwrap(),
+        "--out",
+        dir.join("o").to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("colour"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn help_explains_the_commands() {
+    let h = ok(&["--help"]);
+    for cmd in ["track", "drive", "bench"] {
+        assert!(h.contains(cmd), "{h}");
+    }
+    let h = ok(&["drive", "--help"]);
+    assert!(
+        h.contains("--seed") && h.contains("--runs") && h.contains("--jobs"),
+        "{h}"
+    );
+}
