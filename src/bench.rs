@@ -141,3 +141,131 @@ pub fn sim(args: &SimBenchArgs) -> Result<()> {
     }
     Ok(())
 }
+
+/// Arguments of `lanekeep bench render`.
+#[derive(Debug, Args)]
+pub struct RenderBenchArgs {
+    /// Track whose scene is rendered.
+    #[arg(long, default_value = "tracks/test.toml")]
+    pub track: PathBuf,
+    /// Graphics backend.
+    #[arg(long, value_enum, default_value_t = crate::render_cmd::BackendArg::Auto)]
+    pub backend: crate::render_cmd::BackendArg,
+    /// Frames per repeat.
+    #[arg(long, default_value_t = 200)]
+    pub frames: usize,
+    /// Repeats (the median is reported).
+    #[arg(long, default_value_t = 5)]
+    pub repeat: usize,
+    /// Cameras per submission in the batched measurement.
+    #[arg(long, default_value_t = 8)]
+    pub batch: usize,
+    /// Supersampling factor of the direct model-input path.
+    #[arg(long, default_value_t = CameraConfigDefaults::SUPERSAMPLE)]
+    pub supersample: u32,
+    /// Far clip distance, metres (geometry beyond it is not drawn).
+    #[arg(long, default_value_t = CameraConfigDefaults::FAR_M)]
+    pub far: f64,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Defaults shown in `--help`, taken from the camera's own defaults.
+struct CameraConfigDefaults;
+impl CameraConfigDefaults {
+    const SUPERSAMPLE: u32 = 1;
+    const FAR_M: f64 = 300.0;
+}
+
+#[derive(Serialize)]
+struct RenderBench {
+    adapter: String,
+    triangles: usize,
+    repeats: usize,
+    input_single_fps: f64,
+    input_batched_fps: f64,
+    batch: usize,
+    full_frame_fps: f64,
+}
+
+/// `lanekeep bench render`.
+pub fn render(args: &RenderBenchArgs) -> Result<()> {
+    use lanekeep_render::{CameraConfig, CameraPose, Renderer, SceneConfig};
+    let track = lanekeep_track::Track::load(&args.track)?;
+    let cam = CameraConfig {
+        supersample: args.supersample,
+        far_m: args.far,
+        ..CameraConfig::default()
+    };
+    let mut r = Renderer::new(&track, &cam, &SceneConfig::default(), args.backend.into())?;
+    let n = args.frames.max(args.batch.max(1));
+    // Poses spread along the route, as a drive would visit them.
+    let poses: Vec<CameraPose> = (0..n)
+        .map(|i| {
+            let s = track.length() * (i as f64 + 0.5) / n as f64;
+            let (x, y) = track.offset_point(s, track.right_lane_offset());
+            CameraPose::on_car(&cam, x, y, track.point_at(s).heading)
+        })
+        .collect();
+    r.render_input(&poses[0])?; // warm-up: pipeline and target creation
+    let time = |f: &mut dyn FnMut() -> Result<()>| -> Result<f64> {
+        let mut v = Vec::new();
+        for _ in 0..args.repeat.max(1) {
+            let t0 = Instant::now();
+            f()?;
+            v.push(n as f64 / t0.elapsed().as_secs_f64());
+        }
+        Ok(median(v))
+    };
+    let single = time(&mut || {
+        for p in &poses {
+            r.render_input(p)?;
+        }
+        Ok(())
+    })?;
+    let batch = args.batch.max(1);
+    r.render_inputs(&poses[..batch])?;
+    let batched = time(&mut || {
+        for chunk in poses.chunks(batch) {
+            r.render_inputs(chunk)?;
+        }
+        Ok(())
+    })?;
+    r.render_frame(&poses[0])?;
+    let full = time(&mut || {
+        for p in &poses {
+            r.render_frame(p)?;
+        }
+        Ok(())
+    })?;
+    let report = RenderBench {
+        adapter: r.adapter().to_string(),
+        triangles: r.triangles(),
+        repeats: args.repeat.max(1),
+        input_single_fps: single,
+        input_batched_fps: batched,
+        batch,
+        full_frame_fps: full,
+    };
+    if args.json {
+        return crate::output::print_out(&format!("{}\n", serde_json::to_string_pretty(&report)?));
+    }
+    crate::output::print_out(&format!(
+        "adapter: {}\nscene: {} triangles; medians of {} repeats of {n} frames\n\
+         model input {}x{} (direct, {}x supersampled), one per submission: {:>7.0} frames/s\n\
+         model input, {batch} cameras per submission:                  {:>7.0} frames/s\n\
+         full frame {}x{}:                                          {:>7.0} frames/s\n",
+        report.adapter,
+        report.triangles,
+        report.repeats,
+        cam.input_width,
+        cam.input_height,
+        cam.supersample,
+        single,
+        batched,
+        cam.width,
+        cam.height,
+        full
+    ))
+}

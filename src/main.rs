@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 mod bench;
 mod drive;
 mod output;
+mod render_cmd;
 mod track_cmd;
 
 /// Headless, deterministic lane-keeping simulator with an imitation-learning loop.
@@ -32,6 +33,8 @@ enum Command {
     Track(TrackCommand),
     /// Drive tracks with a driver and report distance driven per run (the thesis's table).
     Drive(drive::DriveArgs),
+    /// Render the car camera at a point of a track: the 800x600 frame and the 200x66 model input.
+    Render(render_cmd::RenderArgs),
     /// Measure simulator speed (physics steps per second, real-time factor of expert runs).
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -66,6 +69,9 @@ enum BenchCommand {
     /// Physics steps per second for one car, and the real-time factor of one expert run
     /// over each track (no rendering). Reports medians over repeats.
     Sim(bench::SimBenchArgs),
+    /// Camera frames per second (render + readback): 200x66 model inputs one at a time and
+    /// batched per submission, and full 800x600 frames. Reports medians over repeats.
+    Render(bench::RenderBenchArgs),
 }
 
 /// Which driver steers.
@@ -90,6 +96,8 @@ fn main() -> ExitCode {
         }
         Command::Drive(args) => drive::run(&args),
         Command::Bench(BenchCommand::Sim(args)) => bench::sim(&args),
+        Command::Bench(BenchCommand::Render(args)) => bench::render(&args),
+        Command::Render(args) => render_cmd::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -176,7 +176,7 @@ fn draw<DB: DrawingBackend>(
         i = j;
     }
     // Solid white edge lines.
-    let line_in = half - road.lane_width_m * 0.05;
+    let line_in = track.edge_line_offset();
     for side in [line_in, -line_in] {
         let pts: Vec<_> = samples.iter().map(|p| edge(p.s, side)).collect();
         root.draw(&PathElement::new(pts, WHITE.stroke_width(1)))?;

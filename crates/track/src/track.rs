@@ -207,6 +207,13 @@ impl Track {
         -0.5 * self.road.lane_width_m
     }
 
+    /// Distance of the solid edge lines' centres from the centre line: just outside each
+    /// lane, inside the pavement.
+    pub fn edge_line_offset(&self) -> f64 {
+        let w = self.markings.line_width_m;
+        (self.road.lane_width_m + 0.5 * w).min(0.5 * self.road.road_width_m - 0.5 * w)
+    }
+
     /// Index of the segment (sample `i` to `i + 1`) that contains arc length `s`, clamped
     /// to the route.
     pub fn segment_at(&self, s: f64) -> usize {

@@ -1,0 +1,26 @@
+//! The one error type of the render crate.
+
+/// Rendering failures.
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    /// No adapter on the requested backend (with what to install).
+    #[error("render backend `{backend}`: {detail}")]
+    NoAdapter {
+        /// The backend asked for.
+        backend: String,
+        /// What wgpu said and what to install.
+        detail: String,
+    },
+    /// The device could not be created or failed.
+    #[error("graphics device: {0}")]
+    Device(String),
+    /// A camera or scene setting is invalid.
+    #[error("{0}")]
+    Config(String),
+    /// Encoding or decoding an image failed.
+    #[error("image: {0}")]
+    Image(String),
+}
+
+/// Result alias of the render crate.
+pub type Result<T, E = RenderError> = std::result::Result<T, E>;

@@ -1,0 +1,517 @@
+//! The wgpu device, pipeline, offscreen targets and readback.
+
+use std::collections::HashMap;
+
+use lanekeep_track::Track;
+use wgpu::util::DeviceExt;
+
+use crate::camera::{CameraConfig, CameraPose, Mat4};
+use crate::error::{RenderError, Result};
+use crate::preprocess::{Image, box_downsample};
+use crate::scene::{SKY, Scene, SceneConfig, Vertex, build_scene, sun_direction};
+
+/// Which graphics API to render with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Backend {
+    /// The best adapter found: a real GPU (Vulkan before GL), else a software rasterizer
+    /// (GL llvmpipe before Vulkan lavapipe, which is slower here).
+    #[default]
+    Auto,
+    /// Vulkan only.
+    Vulkan,
+    /// OpenGL (EGL) only.
+    Gl,
+}
+
+impl Backend {
+    fn flags(self) -> wgpu::Backends {
+        match self {
+            Backend::Auto => wgpu::Backends::VULKAN | wgpu::Backends::GL,
+            Backend::Vulkan => wgpu::Backends::VULKAN,
+            Backend::Gl => wgpu::Backends::GL,
+        }
+    }
+
+    /// Parses `auto`, `vulkan` or `gl`.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s.to_ascii_lowercase().as_str() {
+            "auto" => Some(Self::Auto),
+            "vulkan" | "vk" => Some(Self::Vulkan),
+            "gl" | "gles" | "opengl" => Some(Self::Gl),
+            _ => None,
+        }
+    }
+}
+
+const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+/// Uniform slots are this far apart (the minimum dynamic-offset alignment everywhere).
+const UNIFORM_STRIDE: u64 = 256;
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Uniforms {
+    view_proj: [[f32; 4]; 4],
+    eye: [f32; 4],
+    sun: [f32; 4],
+    sky: [f32; 4],
+    params: [f32; 4],
+}
+
+struct Target {
+    width: u32,
+    height: u32,
+    color: wgpu::Texture,
+    color_view: wgpu::TextureView,
+    depth_view: wgpu::TextureView,
+    readback: wgpu::Buffer,
+    padded_row: u32,
+}
+
+/// An offscreen renderer for one track's scene.
+pub struct Renderer {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    pipeline: wgpu::RenderPipeline,
+    bind_layout: wgpu::BindGroupLayout,
+    uniforms: wgpu::Buffer,
+    uniform_slots: u64,
+    bind_group: wgpu::BindGroup,
+    vertices: wgpu::Buffer,
+    indices: wgpu::Buffer,
+    scene_chunks: Scene,
+    targets: HashMap<(u32, u32), Target>,
+    camera: CameraConfig,
+    scene: SceneConfig,
+    adapter: String,
+    triangles: usize,
+}
+
+const INSTALL_HINT: &str = "no graphics adapter found. On a machine without a GPU install Mesa's software \
+     rasterizers: `apt-get install mesa-vulkan-drivers libvulkan1` (Vulkan lavapipe) or \
+     `apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri` (GL llvmpipe)";
+
+/// Ranks adapters: real GPUs first (Vulkan before GL), then software rasterizers (GL's
+/// llvmpipe before Vulkan's lavapipe: measured 10-20 % faster here for these scenes).
+fn pick_adapter(instance: &wgpu::Instance, backend: Backend) -> Result<wgpu::Adapter> {
+    let adapters = pollster::block_on(instance.enumerate_adapters(backend.flags()));
+    let rank = |a: &wgpu::Adapter| {
+        let info = a.get_info();
+        let software = info.device_type == wgpu::DeviceType::Cpu
+            || info.name.to_ascii_lowercase().contains("llvmpipe")
+            || info.name.to_ascii_lowercase().contains("softpipe");
+        let kind = match info.device_type {
+            _ if software => 3,
+            wgpu::DeviceType::DiscreteGpu => 0,
+            wgpu::DeviceType::IntegratedGpu => 1,
+            _ => 2,
+        };
+        let api = match (software, info.backend) {
+            (false, wgpu::Backend::Vulkan) | (true, wgpu::Backend::Gl) => 0,
+            _ => 1,
+        };
+        (kind, api)
+    };
+    adapters
+        .into_iter()
+        .min_by_key(rank)
+        .ok_or_else(|| RenderError::NoAdapter {
+            backend: format!("{backend:?}").to_lowercase(),
+            detail: INSTALL_HINT.to_string(),
+        })
+}
+
+impl Renderer {
+    /// Creates a device on `backend` and uploads the scene of `track`.
+    pub fn new(
+        track: &Track,
+        camera: &CameraConfig,
+        scene: &SceneConfig,
+        backend: Backend,
+    ) -> Result<Self> {
+        camera.validate().map_err(RenderError::Config)?;
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+        desc.backends = backend.flags();
+        let instance = wgpu::Instance::new(desc);
+        let adapter = pick_adapter(&instance, backend)?;
+        let info = adapter.get_info();
+        let adapter_name = format!("{} ({:?}, {})", info.name, info.backend, info.driver);
+        tracing::info!(adapter = %adapter_name, "render adapter");
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("lanekeep"),
+            required_features: wgpu::Features::empty(),
+            required_limits: wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits()),
+            ..Default::default()
+        }))
+        .map_err(|e| RenderError::Device(e.to_string()))?;
+
+        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("scene.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("../../../shaders/scene.wgsl").into()),
+        });
+        let bind_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("camera"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: true,
+                    min_binding_size: wgpu::BufferSize::new(std::mem::size_of::<Uniforms>() as u64),
+                },
+                count: None,
+            }],
+        });
+        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("scene"),
+            bind_group_layouts: &[Some(&bind_layout)],
+            immediate_size: 0,
+        });
+        let attributes =
+            wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x3, 3 => Float32];
+        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("scene"),
+            layout: Some(&layout),
+            vertex: wgpu::VertexState {
+                module: &shader,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &[Some(wgpu::VertexBufferLayout {
+                    array_stride: std::mem::size_of::<Vertex>() as u64,
+                    step_mode: wgpu::VertexStepMode::Vertex,
+                    attributes: &attributes,
+                })],
+            },
+            primitive: wgpu::PrimitiveState {
+                topology: wgpu::PrimitiveTopology::TriangleList,
+                cull_mode: None,
+                ..Default::default()
+            },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Less),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: Default::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &shader,
+                entry_point: Some("fs_main"),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: COLOR_FORMAT,
+                    blend: None,
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+
+        let mut built = build_scene(track, scene);
+        let mesh = std::mem::take(&mut built.mesh);
+        let vertices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("vertices"),
+            contents: bytemuck::cast_slice(&mesh.vertices),
+            usage: wgpu::BufferUsages::VERTEX,
+        });
+        let indices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("indices"),
+            contents: bytemuck::cast_slice(&mesh.indices),
+            usage: wgpu::BufferUsages::INDEX,
+        });
+        let (uniforms, bind_group) = Self::make_uniforms(&device, &bind_layout, 1);
+        Ok(Self {
+            device,
+            queue,
+            pipeline,
+            bind_layout,
+            uniforms,
+            uniform_slots: 1,
+            bind_group,
+            vertices,
+            indices,
+            scene_chunks: built,
+            targets: HashMap::new(),
+            camera: *camera,
+            scene: *scene,
+            adapter: adapter_name,
+            triangles: mesh.indices.len() / 3,
+        })
+    }
+
+    fn make_uniforms(
+        device: &wgpu::Device,
+        layout: &wgpu::BindGroupLayout,
+        slots: u64,
+    ) -> (wgpu::Buffer, wgpu::BindGroup) {
+        let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("camera uniforms"),
+            size: slots * UNIFORM_STRIDE,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("camera"),
+            layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer: &buffer,
+                    offset: 0,
+                    size: wgpu::BufferSize::new(std::mem::size_of::<Uniforms>() as u64),
+                }),
+            }],
+        });
+        (buffer, group)
+    }
+
+    /// The adapter in use, e.g. `llvmpipe (LLVM 15.0.6, 256 bits) (Gl, ...)`.
+    pub fn adapter(&self) -> &str {
+        &self.adapter
+    }
+
+    /// Triangles in the scene.
+    pub fn triangles(&self) -> usize {
+        self.triangles
+    }
+
+    /// The camera configuration.
+    pub fn camera(&self) -> &CameraConfig {
+        &self.camera
+    }
+
+    fn target(&mut self, width: u32, height: u32) -> &Target {
+        let device = &self.device;
+        self.targets.entry((width, height)).or_insert_with(|| {
+            let size = wgpu::Extent3d {
+                width,
+                height,
+                depth_or_array_layers: 1,
+            };
+            let color = device.create_texture(&wgpu::TextureDescriptor {
+                label: Some("color"),
+                size,
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: COLOR_FORMAT,
+                usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+                view_formats: &[],
+            });
+            let depth = device.create_texture(&wgpu::TextureDescriptor {
+                label: Some("depth"),
+                size,
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: DEPTH_FORMAT,
+                usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+                view_formats: &[],
+            });
+            let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+            let padded_row = (width * 4).div_ceil(align) * align;
+            let readback = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("readback"),
+                size: u64::from(padded_row) * u64::from(height),
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            Target {
+                width,
+                height,
+                color_view: color.create_view(&Default::default()),
+                depth_view: depth.create_view(&Default::default()),
+                color,
+                readback,
+                padded_row,
+            }
+        })
+    }
+
+    fn uniforms_for(&self, pose: &CameraPose, proj: &Mat4) -> Uniforms {
+        let s = sun_direction(&self.scene);
+        Uniforms {
+            view_proj: proj.mul(&pose.view()).to_gpu(),
+            eye: [
+                pose.eye[0] as f32,
+                pose.eye[1] as f32,
+                pose.eye[2] as f32,
+                1.0,
+            ],
+            sun: [s[0], s[1], s[2], 0.0],
+            sky: [SKY[0], SKY[1], SKY[2], 1.0],
+            params: [self.scene.haze_m as f32, 0.55, 0.55, 0.0],
+        }
+    }
+
+    /// Renders `poses.len()` views with projection `proj`, each `w x h`, stacked as tiles
+    /// of one atlas in one submission, and reads them back as RGB images.
+    fn render_tiles(
+        &mut self,
+        poses: &[CameraPose],
+        proj: &Mat4,
+        w: u32,
+        h: u32,
+    ) -> Result<Vec<Image>> {
+        if poses.is_empty() {
+            return Ok(Vec::new());
+        }
+        let n = poses.len() as u32;
+        let max = self.device.limits().max_texture_dimension_2d;
+        if h * n > max {
+            return Err(RenderError::Config(format!(
+                "{n} tiles of {w}x{h} exceed the adapter's {max}-pixel texture limit; render fewer at once"
+            )));
+        }
+        if u64::from(n) > self.uniform_slots {
+            let (b, g) = Self::make_uniforms(&self.device, &self.bind_layout, u64::from(n));
+            self.uniforms = b;
+            self.bind_group = g;
+            self.uniform_slots = u64::from(n);
+        }
+        let mut data = vec![0u8; (UNIFORM_STRIDE * u64::from(n)) as usize];
+        for (i, pose) in poses.iter().enumerate() {
+            let u = self.uniforms_for(pose, proj);
+            let off = i * UNIFORM_STRIDE as usize;
+            data[off..off + std::mem::size_of::<Uniforms>()]
+                .copy_from_slice(bytemuck::bytes_of(&u));
+        }
+        self.queue.write_buffer(&self.uniforms, 0, &data);
+        let far = self.camera.far_m;
+        self.target(w, h * n);
+        let t = &self.targets[&(w, h * n)];
+        let mut enc = self.device.create_command_encoder(&Default::default());
+        {
+            let sky = wgpu::Color {
+                r: f64::from(SKY[0]),
+                g: f64::from(SKY[1]),
+                b: f64::from(SKY[2]),
+                a: 1.0,
+            };
+            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("scene"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &t.color_view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(sky),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &t.depth_view,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.pipeline);
+            pass.set_vertex_buffer(0, self.vertices.slice(..));
+            pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
+            for i in 0..n {
+                pass.set_viewport(0.0, (i * h) as f32, w as f32, h as f32, 0.0, 1.0);
+                pass.set_scissor_rect(0, i * h, w, h);
+                pass.set_bind_group(
+                    0,
+                    &self.bind_group,
+                    &[(u64::from(i) * UNIFORM_STRIDE) as u32],
+                );
+                let pose = &poses[i as usize];
+                for c in self.scene_chunks.visible(pose.eye, pose.forward, far) {
+                    pass.draw_indexed(c.first_index..c.first_index + c.index_count, 0, 0..1);
+                }
+            }
+        }
+        enc.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: &t.color,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &t.readback,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(t.padded_row),
+                    rows_per_image: Some(t.height),
+                },
+            },
+            wgpu::Extent3d {
+                width: t.width,
+                height: t.height,
+                depth_or_array_layers: 1,
+            },
+        );
+        self.queue.submit([enc.finish()]);
+        let slice = t.readback.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| RenderError::Device(e.to_string()))?;
+        rx.recv()
+            .map_err(|e| RenderError::Device(e.to_string()))?
+            .map_err(|e| RenderError::Device(e.to_string()))?;
+        let mut out = Vec::with_capacity(poses.len());
+        {
+            let mapped = slice
+                .get_mapped_range()
+                .map_err(|e| RenderError::Device(e.to_string()))?;
+            let row = t.padded_row as usize;
+            for i in 0..n as usize {
+                let mut rgb = Vec::with_capacity((w * h * 3) as usize);
+                for y in 0..h as usize {
+                    let start = (i * h as usize + y) * row;
+                    let line = &mapped[start..start + w as usize * 4];
+                    for px in line.chunks_exact(4) {
+                        rgb.extend_from_slice(&px[..3]);
+                    }
+                }
+                out.push(Image {
+                    width: w,
+                    height: h,
+                    rgb,
+                });
+            }
+        }
+        t.readback.unmap();
+        Ok(out)
+    }
+
+    /// The full camera frame (800x600 by default).
+    pub fn render_frame(&mut self, pose: &CameraPose) -> Result<Image> {
+        let (w, h) = (self.camera.width, self.camera.height);
+        let proj = self.camera.full_projection();
+        Ok(self
+            .render_tiles(std::slice::from_ref(pose), &proj, w, h)?
+            .remove(0))
+    }
+
+    /// The model input (66x200 by default) rendered directly: only the region below the
+    /// horizon, at `supersample` times the size, box-filtered down.
+    pub fn render_input(&mut self, pose: &CameraPose) -> Result<Image> {
+        Ok(self.render_inputs(std::slice::from_ref(pose))?.remove(0))
+    }
+
+    /// Several model inputs in one submission (one atlas; much cheaper per frame on
+    /// software rasterizers).
+    pub fn render_inputs(&mut self, poses: &[CameraPose]) -> Result<Vec<Image>> {
+        let k = self.camera.supersample;
+        let (w, h) = (self.camera.input_width * k, self.camera.input_height * k);
+        let proj = self.camera.input_projection();
+        let tiles = self.render_tiles(poses, &proj, w, h)?;
+        Ok(tiles.into_iter().map(|t| box_downsample(&t, k)).collect())
+    }
+}

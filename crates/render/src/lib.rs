@@ -1,0 +1,27 @@
+//! The lanekeep camera: offscreen wgpu rendering of a track's road scene.
+//!
+//! [`Renderer`] builds the scene from a [`lanekeep_track::Track`] (grey asphalt with solid
+//! white edge lines and a dashed white centre line, textured grass verges, a clear sky with
+//! distance haze, sunlight, and sparse seeded posts and trees beside the road) and renders
+//! it from a car-mounted camera ([`CameraConfig`], [`CameraPose`]): the full 800x600 frame,
+//! or the 66x200 model input directly (only the region below the horizon, supersampled
+//! and box-filtered), one view or many per submission.
+//!
+//! It runs headless with no display and no GPU, on Mesa's software rasterizers (Vulkan
+//! lavapipe or GL llvmpipe through EGL), and on a GPU where one exists; [`Backend`] picks
+//! or forces the API. [`preprocess`] is the thesis's figure 3.4 pipeline on a full frame
+//! (crop above the horizon, resize to 66x200), against which the direct path is tested.
+//!
+//! The crate depends on `track` only: callers turn a car pose into a [`CameraPose`].
+
+pub mod camera;
+pub mod error;
+mod gpu;
+pub mod preprocess;
+pub mod scene;
+
+pub use camera::{CameraConfig, CameraPose, Mat4, project_to_pixel};
+pub use error::{RenderError, Result};
+pub use gpu::{Backend, Renderer};
+pub use preprocess::{Image, box_downsample, crop_below_horizon, preprocess, resize};
+pub use scene::{Chunk, PAINT_HEIGHT_M, Scene, SceneConfig, build_scene};

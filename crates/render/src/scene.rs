@@ -1,0 +1,376 @@
+//! Scene meshes built from a track: grass, asphalt, white markings, roadside objects.
+
+use lanekeep_track::Track;
+use serde::{Deserialize, Serialize};
+
+/// One vertex: position, normal, colour, material (see `shaders/scene.wgsl`).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct Vertex {
+    /// Track coordinates, z up.
+    pub position: [f32; 3],
+    /// Unit normal.
+    pub normal: [f32; 3],
+    /// Linear RGB albedo.
+    pub color: [f32; 3],
+    /// 0 plain, 1 grass, 2 asphalt, 3 paint.
+    pub material: f32,
+}
+
+/// Scene dressing and light (defaults: the thesis's sunny, unobstructed view).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SceneConfig {
+    /// Seed of the roadside objects' placement.
+    pub seed: u64,
+    /// Average spacing of roadside trees along each side, metres (0: none).
+    pub tree_spacing_m: f64,
+    /// Spacing of white delineator posts along each side, metres (0: none).
+    pub post_spacing_m: f64,
+    /// Sun elevation above the horizon, degrees.
+    pub sun_elevation_deg: f64,
+    /// Sun azimuth, degrees counter-clockwise from east.
+    pub sun_azimuth_deg: f64,
+    /// Distance at which haze hides about 63 % of a colour, metres.
+    pub haze_m: f64,
+}
+
+impl Default for SceneConfig {
+    fn default() -> Self {
+        Self {
+            seed: 7,
+            tree_spacing_m: 35.0,
+            post_spacing_m: 50.0,
+            sun_elevation_deg: 55.0,
+            sun_azimuth_deg: 200.0,
+            haze_m: 900.0,
+        }
+    }
+}
+
+/// Sky colour (linear RGB) behind everything.
+pub const SKY: [f32; 3] = [0.53, 0.72, 0.92];
+const GRASS: [f32; 3] = [0.30, 0.52, 0.20];
+const ASPHALT: [f32; 3] = [0.26, 0.26, 0.27];
+const PAINT: [f32; 3] = [0.93, 0.93, 0.90];
+const TRUNK: [f32; 3] = [0.36, 0.25, 0.15];
+const CROWN: [f32; 3] = [0.16, 0.38, 0.13];
+const POST: [f32; 3] = [0.90, 0.90, 0.88];
+
+const UP: [f32; 3] = [0.0, 0.0, 1.0];
+
+/// A flat surface drawn on the ground: height (small offsets keep paint above asphalt above
+/// grass without z-fighting), colour and material.
+#[derive(Clone, Copy)]
+struct Surface {
+    z: f32,
+    color: [f32; 3],
+    material: f32,
+}
+
+const ROAD: Surface = Surface {
+    z: 0.01,
+    color: ASPHALT,
+    material: 2.0,
+};
+/// Height of painted markings above the ground plane, metres.
+pub const PAINT_HEIGHT_M: f32 = 0.02;
+
+const LINE: Surface = Surface {
+    z: PAINT_HEIGHT_M,
+    color: PAINT,
+    material: 3.0,
+};
+
+/// Triangle list of the whole scene.
+#[derive(Debug, Clone, Default)]
+pub struct Mesh {
+    /// Vertices.
+    pub vertices: Vec<Vertex>,
+    /// Triangle indices.
+    pub indices: Vec<u32>,
+}
+
+impl Mesh {
+    fn quad(&mut self, p: [[f32; 3]; 4], n: [f32; 3], color: [f32; 3], material: f32) {
+        let base = self.vertices.len() as u32;
+        for position in p {
+            self.vertices.push(Vertex {
+                position,
+                normal: n,
+                color,
+                material,
+            });
+        }
+        self.indices
+            .extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
+    }
+
+    /// An axis-aligned box on the ground at (x, y) (five faces; the bottom is never seen).
+    fn ground_box(&mut self, centre: [f32; 2], half: [f32; 2], z: [f32; 2], color: [f32; 3]) {
+        let (x0, x1, y0, y1) = (
+            centre[0] - half[0],
+            centre[0] + half[0],
+            centre[1] - half[1],
+            centre[1] + half[1],
+        );
+        let [z0, z1] = z;
+        self.quad(
+            [[x0, y0, z1], [x1, y0, z1], [x1, y1, z1], [x0, y1, z1]],
+            UP,
+            color,
+            0.0,
+        );
+        self.quad(
+            [[x0, y0, z0], [x1, y0, z0], [x1, y0, z1], [x0, y0, z1]],
+            [0.0, -1.0, 0.0],
+            color,
+            0.0,
+        );
+        self.quad(
+            [[x1, y1, z0], [x0, y1, z0], [x0, y1, z1], [x1, y1, z1]],
+            [0.0, 1.0, 0.0],
+            color,
+            0.0,
+        );
+        self.quad(
+            [[x0, y1, z0], [x0, y0, z0], [x0, y0, z1], [x0, y1, z1]],
+            [-1.0, 0.0, 0.0],
+            color,
+            0.0,
+        );
+        self.quad(
+            [[x1, y0, z0], [x1, y1, z0], [x1, y1, z1], [x1, y0, z1]],
+            [1.0, 0.0, 0.0],
+            color,
+            0.0,
+        );
+    }
+
+    /// A strip between lateral offsets `lat[0]` and `lat[1]` along arc lengths `ss`.
+    fn strip(&mut self, track: &Track, ss: &[f64], lat: [f64; 2], surface: Surface) {
+        let [a, b] = lat;
+        for w in ss.windows(2) {
+            let p = |s: f64, l: f64| {
+                let (x, y) = track.offset_point(s, l);
+                [x as f32, y as f32, surface.z]
+            };
+            self.quad(
+                [p(w[0], b), p(w[0], a), p(w[1], a), p(w[1], b)],
+                UP,
+                surface.color,
+                surface.material,
+            );
+        }
+    }
+}
+
+/// Arc lengths for the road mesh: dense where the road bends, sparse on straights.
+fn road_stations(track: &Track) -> Vec<f64> {
+    let mut out = vec![0.0];
+    let mut last_heading = track.point_at(0.0).heading;
+    let mut last_s = 0.0;
+    for p in track.samples().iter().skip(1) {
+        let bent = (p.point.heading - last_heading).abs() > 1.5f64.to_radians();
+        if bent || p.s - last_s >= 8.0 || p.s >= track.length() {
+            out.push(p.s);
+            last_heading = p.point.heading;
+            last_s = p.s;
+        }
+    }
+    if *out.last().unwrap_or(&0.0) < track.length() {
+        out.push(track.length());
+    }
+    out
+}
+
+/// SplitMix64: a tiny seeded generator for object placement.
+struct Mix(u64);
+
+impl Mix {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// A stretch of the scene that is drawn or skipped as a whole.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Chunk {
+    /// First index in [`Scene::mesh`]'s index list.
+    pub first_index: u32,
+    /// Number of indices.
+    pub index_count: u32,
+    /// Centre of the bounding circle (x, y).
+    pub centre: [f64; 2],
+    /// Radius of the bounding circle (includes object heights' reach).
+    pub radius: f64,
+    /// Drawn whatever the camera (the ground plane).
+    pub always: bool,
+}
+
+/// The scene: one mesh, cut into chunks along the route for view culling.
+#[derive(Debug, Clone, Default)]
+pub struct Scene {
+    /// All geometry.
+    pub mesh: Mesh,
+    /// Chunks in route order; the first is the ground.
+    pub chunks: Vec<Chunk>,
+}
+
+/// Length of route per chunk, metres.
+const CHUNK_M: f64 = 40.0;
+
+impl Scene {
+    fn close_chunk(&mut self, first: usize, always: bool) {
+        let count = self.mesh.indices.len() - first;
+        if count == 0 {
+            return;
+        }
+        let verts: Vec<[f32; 3]> = self.mesh.indices[first..]
+            .iter()
+            .map(|&i| self.mesh.vertices[i as usize].position)
+            .collect();
+        let n = verts.len() as f64;
+        let cx = verts.iter().map(|p| f64::from(p[0])).sum::<f64>() / n;
+        let cy = verts.iter().map(|p| f64::from(p[1])).sum::<f64>() / n;
+        let radius = verts
+            .iter()
+            .map(|p| (f64::from(p[0]) - cx).hypot(f64::from(p[1]) - cy) + f64::from(p[2]))
+            .fold(0.0, f64::max);
+        self.chunks.push(Chunk {
+            first_index: first as u32,
+            index_count: count as u32,
+            centre: [cx, cy],
+            radius,
+            always,
+        });
+    }
+
+    /// Chunks worth drawing from `eye` looking along `forward` (x, y), within `far` metres.
+    pub fn visible(
+        &self,
+        eye: [f64; 3],
+        forward: [f64; 3],
+        far: f64,
+    ) -> impl Iterator<Item = &Chunk> {
+        let fl = forward[0].hypot(forward[1]).max(1e-9);
+        let (fx, fy) = (forward[0] / fl, forward[1] / fl);
+        self.chunks.iter().filter(move |c| {
+            if c.always {
+                return true;
+            }
+            let (dx, dy) = (c.centre[0] - eye[0], c.centre[1] - eye[1]);
+            let d = dx.hypot(dy);
+            d - c.radius < far && dx * fx + dy * fy > -c.radius
+        })
+    }
+}
+
+/// Builds the scene of `track`.
+pub fn build_scene(track: &Track, cfg: &SceneConfig) -> Scene {
+    let mut sc = Scene::default();
+    let (x0, y0, x1, y1) = track.bounds();
+    let pad = 1500.0;
+    let g = |x: f64, y: f64| [x as f32, y as f32, 0.0];
+    sc.mesh.quad(
+        [
+            g(x0 - pad, y0 - pad),
+            g(x1 + pad, y0 - pad),
+            g(x1 + pad, y1 + pad),
+            g(x0 - pad, y1 + pad),
+        ],
+        UP,
+        GRASS,
+        1.0,
+    );
+    sc.close_chunk(0, true);
+
+    let road = track.road();
+    let half = 0.5 * road.road_width_m;
+    let stations = road_stations(track);
+    let mk = track.markings();
+    let e = track.edge_line_offset();
+    let lw = 0.5 * mk.line_width_m;
+    let mut rng = Mix(cfg.seed ^ 0x6C61_6E65_6B65_6570);
+    // Objects are placed for the whole route first (so chunking does not change them).
+    let mut objects: Vec<(f64, f64, f64, bool, f64, f64)> = Vec::new(); // (s, x, y, tree, h, r)
+    for side in [1.0, -1.0] {
+        if cfg.post_spacing_m > 0.0 {
+            let mut s = 0.5 * cfg.post_spacing_m;
+            while s < track.length() {
+                let (x, y) = track.offset_point(s, side * (half + 1.2));
+                objects.push((s, x, y, false, 1.0, 0.06));
+                s += cfg.post_spacing_m;
+            }
+        }
+        if cfg.tree_spacing_m > 0.0 {
+            let mut s = cfg.tree_spacing_m * rng.next();
+            while s < track.length() {
+                let lat = side * (half + 5.0 + 12.0 * rng.next());
+                let (x, y) = track.offset_point(s, lat);
+                let h = 4.0 + 3.0 * rng.next();
+                let r = 1.2 + 1.0 * rng.next();
+                // Keep trees off any other stretch of road (tight bends).
+                let clear = track
+                    .samples()
+                    .iter()
+                    .all(|p| (p.point.x - x).hypot(p.point.y - y) > half + r + 2.0);
+                if clear {
+                    objects.push((s, x, y, true, h, r));
+                }
+                s += cfg.tree_spacing_m * (0.5 + rng.next());
+            }
+        }
+    }
+
+    let n_chunks = (track.length() / CHUNK_M).ceil().max(1.0) as usize;
+    for k in 0..n_chunks {
+        let (a, b) = (
+            k as f64 * CHUNK_M,
+            ((k + 1) as f64 * CHUNK_M).min(track.length()),
+        );
+        let first = sc.mesh.indices.len();
+        let mut ss: Vec<f64> = vec![a];
+        ss.extend(stations.iter().copied().filter(|&s| s > a && s < b));
+        ss.push(b);
+        let m = &mut sc.mesh;
+        m.strip(track, &ss, [-half, half], ROAD);
+        m.strip(track, &ss, [e - lw, e + lw], LINE);
+        m.strip(track, &ss, [-e - lw, -e + lw], LINE);
+        let period = mk.dash_m + mk.gap_m;
+        let mut s = (a / period).ceil() * period;
+        while s < b {
+            let end = (s + mk.dash_m).min(track.length());
+            m.strip(track, &[s, 0.5 * (s + end), end], [-lw, lw], LINE);
+            s += period;
+        }
+        for &(_, x, y, tree, h, r) in objects.iter().filter(|o| o.0 >= a && o.0 < b) {
+            let (c, h, r) = ([x as f32, y as f32], h as f32, r as f32);
+            if tree {
+                m.ground_box(c, [0.18, 0.18], [0.0, 0.45 * h], TRUNK);
+                m.ground_box(c, [r, r], [0.35 * h, h], CROWN);
+            } else {
+                m.ground_box(c, [r, r], [0.0, h], POST);
+            }
+        }
+        sc.close_chunk(first, false);
+    }
+    sc
+}
+
+/// Unit vector towards the sun.
+pub fn sun_direction(cfg: &SceneConfig) -> [f32; 3] {
+    let (el, az) = (
+        cfg.sun_elevation_deg.to_radians(),
+        cfg.sun_azimuth_deg.to_radians(),
+    );
+    [
+        (el.cos() * az.cos()) as f32,
+        (el.cos() * az.sin()) as f32,
+        el.sin() as f32,
+    ]
+}

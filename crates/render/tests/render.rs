@@ -1,0 +1,188 @@
+//! Rendering against the camera model, a committed golden image, and the crop + resize
+//! pipeline. Needs a graphics adapter: Mesa's llvmpipe/lavapipe on machines without a GPU
+//! (`.ci/run` installs them).
+
+use std::path::{Path, PathBuf};
+
+use lanekeep_render::{
+    Backend, CameraConfig, CameraPose, Image, PAINT_HEIGHT_M, Renderer, SceneConfig, preprocess,
+    project_to_pixel,
+};
+use lanekeep_track::Track;
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn fixture(name: &str) -> Track {
+    Track::load(repo().join(format!("tests/fixtures/{name}.toml"))).unwrap()
+}
+
+fn renderer(t: &Track) -> Renderer {
+    Renderer::new(
+        t,
+        &CameraConfig::default(),
+        &SceneConfig::default(),
+        Backend::Auto,
+    )
+    .expect("a graphics adapter (install mesa-vulkan-drivers or libegl-mesa0)")
+}
+
+fn pose_at(t: &Track, cam: &CameraConfig, s: f64, offset: f64) -> CameraPose {
+    let (x, y) = t.offset_point(s, t.right_lane_offset() + offset);
+    CameraPose::on_car(cam, x, y, t.point_at(s).heading)
+}
+
+fn is_paint(p: [u8; 3]) -> bool {
+    p.iter().all(|&c| c > 170)
+}
+
+/// Columns of painted pixels in `row` within `radius` of `col`.
+fn paint_near(img: &Image, row: u32, col: f64, radius: i64) -> Vec<i64> {
+    (-radius..=radius)
+        .map(|d| col.round() as i64 + d)
+        .filter(|&c| c >= 0 && c < i64::from(img.width) && is_paint(img.pixel(c as u32, row)))
+        .collect()
+}
+
+/// Where the centre line and the right edge line cross the row showing ground 12 m ahead,
+/// as the camera model predicts and as the renderer draws them.
+fn lines(r: &mut Renderer, t: &Track, s_car: f64, offset: f64) -> ((f64, f64), (f64, f64)) {
+    let cam = *r.camera();
+    let pose = pose_at(t, &cam, s_car, offset);
+    let frame = r.render_frame(&pose).unwrap();
+    let ahead = s_car + 12.0;
+    let (cx, cy) = t.offset_point(ahead, 0.0);
+    let (ex, ey) = t.offset_point(ahead, -t.edge_line_offset());
+    // Paint sits a little above the ground; the pixel row that contains the projection.
+    let z = f64::from(PAINT_HEIGHT_M);
+    let (ccol, crow) = project_to_pixel(&cam, &pose, [cx, cy, z]).unwrap();
+    let (ecol, _) = project_to_pixel(&cam, &pose, [ex, ey, z]).unwrap();
+    let row = crow.floor() as u32;
+    let found = |col: f64| {
+        let hits = paint_near(&frame, row, col, 15);
+        assert!(
+            !hits.is_empty(),
+            "no paint near column {col:.1} in row {row}"
+        );
+        hits.iter().sum::<i64>() as f64 / hits.len() as f64
+    };
+    ((ccol, found(ccol)), (ecol, found(ecol)))
+}
+
+#[test]
+fn lane_lines_appear_where_the_camera_model_puts_them() {
+    let t = fixture("short_straight");
+    let mut r = renderer(&t);
+    // Dashes run from s = 9k to 9k + 3: put the car so a dash's middle is 12 m ahead.
+    let s_car = 27.0 + 1.5 - 12.0;
+    let ((c_model, c_seen), (e_model, e_seen)) = lines(&mut r, &t, s_car, 0.0);
+    assert!(
+        c_seen < 400.0 && e_seen > 400.0,
+        "centre {c_seen}, edge {e_seen}"
+    );
+    assert!(
+        (c_seen - c_model).abs() < 2.0,
+        "centre line at {c_seen}, model says {c_model}"
+    );
+    assert!(
+        (e_seen - e_model).abs() < 2.0,
+        "edge line at {e_seen}, model says {e_model}"
+    );
+    // Car 0.6 m further left: both lines move right in the image.
+    let ((_, c2), (_, e2)) = lines(&mut r, &t, s_car, 0.6);
+    assert!(
+        c2 > c_seen + 5.0 && e2 > e_seen + 5.0,
+        "{c_seen}->{c2}, {e_seen}->{e2}"
+    );
+    // And 0.6 m to the right: both move left.
+    let ((_, c3), (_, e3)) = lines(&mut r, &t, s_car, -0.6);
+    assert!(
+        c3 < c_seen - 5.0 && e3 < e_seen - 5.0,
+        "{c_seen}->{c3}, {e_seen}->{e3}"
+    );
+}
+
+#[test]
+fn sky_above_the_horizon_road_below() {
+    let t = fixture("short_straight");
+    let mut r = renderer(&t);
+    let cam = *r.camera();
+    let frame = r.render_frame(&pose_at(&t, &cam, 10.0, 0.0)).unwrap();
+    let sky = frame.pixel(400, 5);
+    assert!(sky[2] > sky[0] && sky[2] > 180, "sky {sky:?}");
+    // Just below the car's bonnet view: asphalt, grey and darker than the sky.
+    let road = frame.pixel(400, 590);
+    assert!(
+        road[0].abs_diff(road[2]) < 20 && road[0] < 120,
+        "road {road:?}"
+    );
+    // The grass verge right of the right edge line, near the bottom right.
+    let grass = frame.pixel(795, cam.horizon_row() + 40);
+    assert!(
+        grass[1] > grass[0] && grass[1] > grass[2],
+        "grass {grass:?}"
+    );
+}
+
+#[test]
+fn direct_input_matches_crop_and_resize() {
+    // The stated tolerance: mean absolute difference below 4/255 per channel value (about
+    // 1.5 %); measured 2.3-2.8 on llvmpipe at 1x supersampling, 1.3 at 2x.
+    let t = Track::load(repo().join("tracks/test.toml")).unwrap();
+    let mut r = renderer(&t);
+    let cam = *r.camera();
+    for (s, off) in [(60.0, 0.0), (190.0, 0.4), (700.0, -0.5)] {
+        let pose = pose_at(&t, &cam, s, off);
+        let direct = r.render_input(&pose).unwrap();
+        assert_eq!((direct.width, direct.height), (200, 66));
+        let via_frame = preprocess(&r.render_frame(&pose).unwrap(), &cam);
+        let mad = direct.mean_abs_diff(&via_frame).unwrap();
+        assert!(mad < 4.0, "s = {s}: mean abs difference {mad:.2}");
+    }
+}
+
+#[test]
+fn batched_inputs_equal_single_ones_and_repeat_exactly() {
+    let t = fixture("short_curves");
+    let mut r = renderer(&t);
+    let cam = *r.camera();
+    let poses: Vec<_> = (0..5)
+        .map(|i| pose_at(&t, &cam, 10.0 + 30.0 * f64::from(i), 0.1))
+        .collect();
+    let batch = r.render_inputs(&poses).unwrap();
+    for (p, b) in poses.iter().zip(&batch) {
+        let single = r.render_input(p).unwrap();
+        let mad = single.mean_abs_diff(b).unwrap();
+        assert!(mad < 0.05, "tile differs from a single render by {mad}");
+    }
+    assert_eq!(r.render_inputs(&poses).unwrap(), batch);
+    // Different poses give different images.
+    assert_ne!(batch[0], batch[1]);
+}
+
+#[test]
+fn golden_model_input() {
+    // A committed reference at a fixed pose; LANEKEEP_BLESS=1 rewrites it deliberately.
+    // Tolerance: mean absolute difference below 3/255. GL and Vulkan on Mesa agree exactly;
+    // the margin is for GPUs, whose rasterization and float rounding differ slightly.
+    let t = fixture("short_curves");
+    let mut r = renderer(&t);
+    let cam = *r.camera();
+    let img = r.render_input(&pose_at(&t, &cam, 25.0, 0.2)).unwrap();
+    let golden = repo().join("assets/reference/input-short_curves-s25.png");
+    if std::env::var_os("LANEKEEP_BLESS").is_some() {
+        std::fs::create_dir_all(golden.parent().unwrap()).unwrap();
+        std::fs::write(&golden, img.to_png().unwrap()).unwrap();
+    }
+    let want = Image::load_png(&golden).expect("golden image (bless with LANEKEEP_BLESS=1)");
+    let mad = img
+        .mean_abs_diff(&want)
+        .expect("same size as the golden image");
+    assert!(
+        mad < 3.0,
+        "model input differs from {} by {mad:.2}/255 (adapter {})",
+        golden.display(),
+        r.adapter()
+    );
+}
