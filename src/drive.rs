@@ -7,6 +7,8 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
+use lanekeep_imitation::{camera_pose, drive_with_camera};
+use lanekeep_render::{CameraConfig, Renderer, SceneConfig};
 use lanekeep_report::{MapOptions, MapPath, write_atomic, write_map};
 use lanekeep_sim::{Driver, EndReason, PurePursuit, RunRecord, SimConfig, run_episode, seed};
 use rayon::prelude::*;
@@ -39,6 +41,16 @@ pub struct DriveArgs {
     /// Parallel runs (0: one per core). Results do not depend on it.
     #[arg(long, default_value_t = 0)]
     pub jobs: usize,
+    /// Save the camera's model input (200x66 PNG) at every decision under
+    /// DIR/<track>-run<k>/ (rendering makes the drive slower).
+    #[arg(long)]
+    pub frames: Option<PathBuf>,
+    /// With --frames, also save the full 800x600 frame every this many decisions (0: never).
+    #[arg(long, default_value_t = 0)]
+    pub full_frames_every: u64,
+    /// Graphics backend for --frames.
+    #[arg(long, value_enum, default_value_t = crate::render_cmd::BackendArg::Auto)]
+    pub backend: crate::render_cmd::BackendArg,
     /// Pure-pursuit look-ahead, metres.
     #[arg(long, default_value_t = 6.0)]
     pub lookahead: f64,
@@ -133,16 +145,15 @@ pub fn run(args: &DriveArgs) -> Result<()> {
             .map(|&(t, r)| {
                 let nt = &tracks[t];
                 let mut d = make_driver(args.driver, args);
-                let rec = run_episode(
-                    &nt.track,
-                    &cfg,
-                    &mut *d,
-                    seed::run_seed(args.seed, &nt.stem, r),
-                );
+                let run_seed = seed::run_seed(args.seed, &nt.stem, r);
+                let rec = match &args.frames {
+                    None => run_episode(&nt.track, &cfg, &mut *d, run_seed)?,
+                    Some(dir) => drive_saving_frames(args, dir, nt, r, &cfg, &mut *d, run_seed)?,
+                };
                 bar.inc(1);
-                rec
+                Ok(rec)
             })
-            .collect::<Result<Vec<_>, _>>()
+            .collect::<Result<Vec<_>>>()
     })?;
     bar.finish_and_clear();
 
@@ -208,6 +219,44 @@ pub fn run(args: &DriveArgs) -> Result<()> {
         args.out.display()
     ))?;
     Ok(())
+}
+
+/// One run with the camera on, writing PNGs as it goes.
+fn drive_saving_frames(
+    args: &DriveArgs,
+    dir: &std::path::Path,
+    nt: &NamedTrack,
+    run: u32,
+    cfg: &SimConfig,
+    driver: &mut dyn Driver,
+    run_seed: u64,
+) -> Result<RunRecord> {
+    let cam = CameraConfig::default();
+    let mut r = Renderer::new(
+        &nt.track,
+        &cam,
+        &SceneConfig::default(),
+        args.backend.into(),
+    )
+    .context("cannot start the renderer for --frames")?;
+    let out = dir.join(format!("{}-run{run}", nt.stem));
+    ensure_dir(&out)?;
+    let mut full = Vec::new();
+    let rec = drive_with_camera(&nt.track, cfg, run_seed, &mut r, driver, |d| {
+        let k = d.obs.decision;
+        let png = d.input.to_png()?;
+        write_atomic(&out.join(format!("input-{k:05}.png")), &png)
+            .map_err(|e| lanekeep_imitation::ImitationError::Config(e.to_string()))?;
+        if args.full_frames_every > 0 && k % args.full_frames_every == 0 {
+            full.push((k, camera_pose(&cam, &d.obs.body)));
+        }
+        Ok(true)
+    })?;
+    for (k, pose) in full {
+        let frame = r.render_frame(&pose)?;
+        write_atomic(&out.join(format!("frame-{k:05}.png")), &frame.to_png()?)?;
+    }
+    Ok(rec)
 }
 
 fn trajectory_csv(rec: &RunRecord) -> String {

@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 mod bench;
 mod drive;
 mod output;
+mod record_cmd;
 mod render_cmd;
 mod track_cmd;
 
@@ -35,6 +36,11 @@ enum Command {
     Drive(drive::DriveArgs),
     /// Render the car camera at a point of a track: the 800x600 frame and the 200x66 model input.
     Render(render_cmd::RenderArgs),
+    /// Record expert demonstrations (camera frames, steering labels, provenance) into a dataset.
+    Record(record_cmd::RecordArgs),
+    /// Inspect, verify and export datasets.
+    #[command(subcommand)]
+    Dataset(record_cmd::DatasetCommand),
     /// Measure simulator speed (physics steps per second, real-time factor of expert runs).
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -74,6 +80,18 @@ enum BenchCommand {
     Render(bench::RenderBenchArgs),
 }
 
+/// Mesa's Vulkan device-select layer prints `XDG_RUNTIME_DIR is invalid` on headless
+/// machines whenever adapters are enumerated; `NODEVICE_SELECT=1` turns the layer off
+/// (wgpu still sees every adapter). A user's own setting wins.
+#[allow(unsafe_code)]
+fn quiet_mesa_device_select() {
+    if std::env::var_os("NODEVICE_SELECT").is_none() {
+        // SAFETY: called first thing in `main`, before any other thread exists, so no
+        // concurrent reader of the environment can observe the write.
+        unsafe { std::env::set_var("NODEVICE_SELECT", "1") };
+    }
+}
+
 /// Which driver steers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum DriverKind {
@@ -82,6 +100,7 @@ pub enum DriverKind {
 }
 
 fn main() -> ExitCode {
+    quiet_mesa_device_select();
     let cli = Cli::parse();
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(&cli.log));
@@ -98,6 +117,8 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Sim(args)) => bench::sim(&args),
         Command::Bench(BenchCommand::Render(args)) => bench::render(&args),
         Command::Render(args) => render_cmd::run(&args),
+        Command::Record(args) => record_cmd::record(&args),
+        Command::Dataset(cmd) => record_cmd::dataset(&cmd),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -242,3 +242,132 @@ fn help_explains_the_commands() {
         "{h}"
     );
 }
+
+#[test]
+fn record_then_inspect_and_export_a_dataset() {
+    let dir = tmp("record");
+    let ds = dir.join("ds");
+    let d = ds.to_str().unwrap();
+    let out = ok(&[
+        "record",
+        "--track",
+        "tests/fixtures/short_straight.toml",
+        "--samples",
+        "30",
+        "--seed",
+        "3",
+        "--out",
+        d,
+    ]);
+    assert!(out.contains("recorded 30 samples"), "{out}");
+    ok(&[
+        "record",
+        "--track",
+        "tests/fixtures/short_curves.toml",
+        "--samples",
+        "12",
+        "--iteration",
+        "1",
+        "--out",
+        d,
+    ]);
+    let info: serde_json::Value =
+        serde_json::from_str(&ok(&["dataset", "info", d, "--json"])).unwrap();
+    assert_eq!(info["samples"], 42);
+    assert_eq!(info["per_track"]["short_straight"], 30);
+    assert_eq!(info["per_track"]["short_curves"], 12);
+    let png_dir = dir.join("png");
+    ok(&[
+        "dataset",
+        "export",
+        d,
+        "--out",
+        png_dir.to_str().unwrap(),
+        "--every",
+        "10",
+    ]);
+    let pngs = std::fs::read_dir(&png_dir)
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .file_name()
+                .to_string_lossy()
+                .ends_with(".png")
+        })
+        .count();
+    assert_eq!(pngs, 5);
+    assert!(png_dir.join("labels.csv").exists());
+    // A corrupt dataset is refused with the file named.
+    let chunk = ds.join("frames-00000.bin");
+    let mut bytes = std::fs::read(&chunk).unwrap();
+    bytes.truncate(bytes.len() / 2);
+    std::fs::write(&chunk, bytes).unwrap();
+    let bad = lanekeep(&["dataset", "info", d]);
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        err.contains("frames-00000.bin") && err.contains("truncated"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn render_and_drive_frames_write_pngs() {
+    let dir = tmp("render");
+    let o = dir.join("r");
+    let out = ok(&[
+        "render",
+        "--track",
+        "tracks/test.toml",
+        "--at",
+        "204",
+        "--offset",
+        "-0.3",
+        "--heading",
+        "2",
+        "--out",
+        o.to_str().unwrap(),
+    ]);
+    assert!(out.contains("mean abs difference"), "{out}");
+    let size = |p: &Path| {
+        let b = std::fs::read(p).unwrap();
+        (
+            u32::from_be_bytes(b[16..20].try_into().unwrap()),
+            u32::from_be_bytes(b[20..24].try_into().unwrap()),
+        )
+    };
+    assert_eq!(size(&o.join("frame.png")), (800, 600));
+    assert_eq!(size(&o.join("input.png")), (200, 66));
+    let bad = lanekeep(&[
+        "render",
+        "--track",
+        "tracks/test.toml",
+        "--at",
+        "5000",
+        "--out",
+        o.to_str().unwrap(),
+    ]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("outside the route"));
+
+    let frames = dir.join("frames");
+    ok(&[
+        "drive",
+        "--track",
+        "tests/fixtures/short_straight.toml",
+        "--runs",
+        "1",
+        "--out",
+        dir.join("d").to_str().unwrap(),
+        "--frames",
+        frames.to_str().unwrap(),
+        "--full-frames-every",
+        "50",
+    ]);
+    let run = frames.join("short_straight-run1");
+    assert_eq!(size(&run.join("input-00000.png")), (200, 66));
+    assert_eq!(size(&run.join("frame-00050.png")), (800, 600));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,0 +1,18 @@
+//! The lanekeep imitation loop (under construction): the camera in the driving loop,
+//! datasets of frames with steering labels and provenance, and expert recording.
+//!
+//! - [`camera_loop`]: episodes where every decision renders the 66x200 model input from
+//!   the car's pose and gives it to the driver.
+//! - [`dataset`]: the documented on-disk dataset format (streamed appends, manifest with
+//!   checksums, CSV labels) with a reader that refuses truncated or corrupt data.
+//! - [`record`]: the expert's demonstrations (the thesis's initial 901 frames).
+
+pub mod camera_loop;
+pub mod dataset;
+pub mod error;
+pub mod record;
+
+pub use camera_loop::{Decision, camera_pose, drive_with_camera};
+pub use dataset::{Controller, Dataset, DatasetWriter, FrameShape, Manifest, SampleMeta};
+pub use error::{ImitationError, Result};
+pub use record::{RecordPlan, RecordSummary, record_expert};
