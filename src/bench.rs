@@ -269,3 +269,132 @@ pub fn render(args: &RenderBenchArgs) -> Result<()> {
         full
     ))
 }
+
+/// Arguments of `lanekeep bench policy`.
+#[derive(Debug, Args)]
+pub struct PolicyBenchArgs {
+    /// Training steps per repeat.
+    #[arg(long, default_value_t = 8)]
+    pub steps: usize,
+    /// Repeats (the median is reported).
+    #[arg(long, default_value_t = 5)]
+    pub repeat: usize,
+    /// Worker threads (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Serialize)]
+struct PolicyBench {
+    threads: usize,
+    repeats: usize,
+    parameters: usize,
+    train_img_per_s: f64,
+    train_step_ms: f64,
+    infer_b1_ms: f64,
+    infer_b16_img_per_s: f64,
+    fisher_80_s: f64,
+}
+
+/// `lanekeep bench policy`.
+pub fn policy(args: &PolicyBenchArgs) -> Result<()> {
+    use lanekeep_policy::{
+        Architecture, Examples, FRAME_BYTES, FisherKind, PilotNet, TrainConfig, diagonal_fisher,
+        train,
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads)
+        .build()?;
+    let threads = pool.current_num_threads();
+    pool.install(|| -> Result<()> {
+        let dev = candle_core::Device::Cpu;
+        let net = PilotNet::new(Architecture::default(), 1, &dev)?;
+        let n = 50 * args.steps.max(1);
+        // Deterministic pseudo-images: a gradient plus a per-image stripe.
+        let frames: Vec<u8> = (0..n * FRAME_BYTES)
+            .map(|i| ((i * 7 + i / FRAME_BYTES * 13) % 251) as u8)
+            .collect();
+        let labels: Vec<f32> = (0..n).map(|i| ((i % 17) as f32 - 8.0) / 40.0).collect();
+        let data = Examples {
+            frames: &frames,
+            labels: &labels,
+        };
+        let cfg = TrainConfig {
+            epochs: 1,
+            validation_fraction: 0.0,
+            ..TrainConfig::default()
+        };
+        train(
+            &net,
+            &Examples {
+                frames: &frames[..50 * FRAME_BYTES],
+                labels: &labels[..50],
+            },
+            &cfg,
+            None,
+            |_, _| {},
+        )?;
+        let mut rates = Vec::new();
+        for _ in 0..args.repeat.max(1) {
+            let r = train(&net, &data, &cfg, None, |_, _| {})?;
+            rates.push(n as f64 / r.seconds);
+        }
+        let train_rate = median(rates);
+        let one = &frames[..FRAME_BYTES];
+        net.predict(one)?;
+        let mut b1 = Vec::new();
+        for _ in 0..args.repeat.max(1) * 10 {
+            let t0 = Instant::now();
+            net.predict(one)?;
+            b1.push(t0.elapsed().as_secs_f64() * 1e3);
+        }
+        let sixteen = &frames[..16 * FRAME_BYTES];
+        let mut b16 = Vec::new();
+        for _ in 0..args.repeat.max(1) * 3 {
+            let t0 = Instant::now();
+            net.predict(sixteen)?;
+            b16.push(16.0 / t0.elapsed().as_secs_f64());
+        }
+        let t0 = Instant::now();
+        diagonal_fisher(
+            &net,
+            &frames[..80 * FRAME_BYTES.min(frames.len() / 80)],
+            &labels[..80.min(n)],
+            FisherKind::Output,
+        )?;
+        let fisher_s = t0.elapsed().as_secs_f64();
+        let report = PolicyBench {
+            threads,
+            repeats: args.repeat.max(1),
+            parameters: net.architecture().parameter_count(),
+            train_img_per_s: train_rate,
+            train_step_ms: 50.0 / train_rate * 1e3,
+            infer_b1_ms: median(b1),
+            infer_b16_img_per_s: median(b16),
+            fisher_80_s: fisher_s,
+        };
+        if args.json {
+            return crate::output::print_out(&format!(
+                "{}\n",
+                serde_json::to_string_pretty(&report)?
+            ));
+        }
+        crate::output::print_out(&format!(
+            "PilotNet ({} parameters), {threads} thread(s), medians of {} repeats\n\
+             training, batch 50:   {:>8.1} images/s ({:.0} ms per step)\n\
+             inference, batch 1:   {:>8.2} ms\n\
+             inference, batch 16:  {:>8.0} images/s\n\
+             Fisher, 80 examples:  {:>8.2} s\n",
+            report.parameters,
+            report.repeats,
+            report.train_img_per_s,
+            report.train_step_ms,
+            report.infer_b1_ms,
+            report.infer_b16_img_per_s,
+            report.fisher_80_s
+        ))
+    })
+}

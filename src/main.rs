@@ -78,6 +78,9 @@ enum BenchCommand {
     /// Camera frames per second (render + readback): 200x66 model inputs one at a time and
     /// batched per submission, and full 800x600 frames. Reports medians over repeats.
     Render(bench::RenderBenchArgs),
+    /// Policy speed: training images/s at batch 50, inference latency at batch 1 and
+    /// throughput at batch 16 (PilotNet on the CPU). Reports medians over repeats.
+    Policy(bench::PolicyBenchArgs),
 }
 
 /// Mesa's Vulkan device-select layer prints `XDG_RUNTIME_DIR is invalid` on headless
@@ -116,6 +119,7 @@ fn main() -> ExitCode {
         Command::Drive(args) => drive::run(&args),
         Command::Bench(BenchCommand::Sim(args)) => bench::sim(&args),
         Command::Bench(BenchCommand::Render(args)) => bench::render(&args),
+        Command::Bench(BenchCommand::Policy(args)) => bench::policy(&args),
         Command::Render(args) => render_cmd::run(&args),
         Command::Record(args) => record_cmd::record(&args),
         Command::Dataset(cmd) => record_cmd::dataset(&cmd),

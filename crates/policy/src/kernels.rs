@@ -1,0 +1,405 @@
+//! CPU kernels: NHWC convolution as im2col + one gemm, with bias and ELU fused, and its
+//! two backward products (weights, inputs) as gemms too.
+//!
+//! Layouts: input `x` is `[N, H, W, C]`, weights `w` are `[K, kh, kw, C]` (one row of
+//! `kdim = kh * kw * C` per output channel), output `y` is `[N, OH, OW, K]`, all row-major
+//! and contiguous. No padding ("valid" convolution), square stride `s`. Work is split over
+//! images with rayon and each gemm runs single-threaded, so results do not depend on the
+//! thread count: every output element is reduced in the same order.
+
+use rayon::prelude::*;
+
+/// Shape of one convolution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ConvShape {
+    /// Batch size.
+    pub n: usize,
+    /// Input height.
+    pub h: usize,
+    /// Input width.
+    pub w: usize,
+    /// Input channels.
+    pub c: usize,
+    /// Output channels.
+    pub k: usize,
+    /// Kernel height.
+    pub kh: usize,
+    /// Kernel width.
+    pub kw: usize,
+    /// Stride.
+    pub stride: usize,
+}
+
+impl ConvShape {
+    /// Output height.
+    pub fn oh(&self) -> usize {
+        (self.h - self.kh) / self.stride + 1
+    }
+    /// Output width.
+    pub fn ow(&self) -> usize {
+        (self.w - self.kw) / self.stride + 1
+    }
+    /// Length of one im2col row.
+    pub fn kdim(&self) -> usize {
+        self.kh * self.kw * self.c
+    }
+    /// Output positions per image.
+    pub fn positions(&self) -> usize {
+        self.oh() * self.ow()
+    }
+    /// Elements of the input.
+    pub fn x_len(&self) -> usize {
+        self.n * self.h * self.w * self.c
+    }
+    /// Elements of the output.
+    pub fn y_len(&self) -> usize {
+        self.n * self.positions() * self.k
+    }
+    /// Elements of the weights.
+    pub fn w_len(&self) -> usize {
+        self.k * self.kdim()
+    }
+}
+
+/// `dst[m x n] (+)= lhs[m x k] * rhs[k x n]` with explicit row and column strides.
+#[allow(unsafe_code, clippy::too_many_arguments)]
+fn gemm(
+    (m, n, k): (usize, usize, usize),
+    dst: &mut [f32],
+    (dst_rs, dst_cs): (usize, usize),
+    lhs: &[f32],
+    (lhs_rs, lhs_cs): (usize, usize),
+    rhs: &[f32],
+    (rhs_rs, rhs_cs): (usize, usize),
+    accumulate: bool,
+) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    let last = |rows: usize, cols: usize, rs: usize, cs: usize| (rows - 1) * rs + (cols - 1) * cs;
+    assert!(
+        last(m, n, dst_rs, dst_cs) < dst.len(),
+        "gemm: dst too small"
+    );
+    if k > 0 {
+        assert!(
+            last(m, k, lhs_rs, lhs_cs) < lhs.len(),
+            "gemm: lhs too small"
+        );
+        assert!(
+            last(k, n, rhs_rs, rhs_cs) < rhs.len(),
+            "gemm: rhs too small"
+        );
+    }
+    // SAFETY: the asserts above keep every index the strides can reach inside the slices;
+    // `dst` is uniquely borrowed and does not alias `lhs` or `rhs` (distinct borrows).
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            dst_cs as isize,
+            dst_rs as isize,
+            accumulate,
+            lhs.as_ptr(),
+            lhs_cs as isize,
+            lhs_rs as isize,
+            rhs.as_ptr(),
+            rhs_cs as isize,
+            rhs_rs as isize,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        );
+    }
+}
+
+/// Matrix product for dense layers: `y[m x n] = x[m x k] * w^T` with `w` as `[n x k]`,
+/// plus `bias[n]` on every row.
+pub fn linear_forward(
+    x: &[f32],
+    w: &[f32],
+    bias: &[f32],
+    (m, k, n): (usize, usize, usize),
+) -> Vec<f32> {
+    let mut y = vec![0.0; m * n];
+    for row in y.chunks_exact_mut(n) {
+        row.copy_from_slice(bias);
+    }
+    gemm((m, n, k), &mut y, (n, 1), x, (k, 1), w, (1, k), true);
+    y
+}
+
+fn im2col_image(x_img: &[f32], s: &ConvShape, cols: &mut [f32]) {
+    let (ow, kdim, run) = (s.ow(), s.kdim(), s.kw * s.c);
+    for oy in 0..s.oh() {
+        for ox in 0..ow {
+            let row = &mut cols[(oy * ow + ox) * kdim..][..kdim];
+            for ky in 0..s.kh {
+                let iy = oy * s.stride + ky;
+                let src = (iy * s.w + ox * s.stride) * s.c;
+                row[ky * run..(ky + 1) * run].copy_from_slice(&x_img[src..src + run]);
+            }
+        }
+    }
+}
+
+/// `elu(x) = x` for x > 0, `exp(x) - 1` otherwise (alpha 1).
+#[inline]
+fn elu(v: f32) -> f32 {
+    if v > 0.0 { v } else { v.exp_m1() }
+}
+
+/// Forward: `y = elu(conv(x, w) + b)` (or without ELU when `act` is false).
+pub fn conv_forward(x: &[f32], w: &[f32], b: &[f32], s: &ConvShape, act: bool) -> Vec<f32> {
+    assert_eq!(x.len(), s.x_len());
+    assert_eq!(w.len(), s.w_len());
+    assert_eq!(b.len(), s.k);
+    let (p, k, kdim) = (s.positions(), s.k, s.kdim());
+    let img_in = s.h * s.w * s.c;
+    let mut y = vec![0.0f32; s.y_len()];
+    y.par_chunks_mut(p * k)
+        .zip(x.par_chunks(img_in))
+        .for_each_init(
+            || vec![0.0f32; p * kdim],
+            |cols, (y_img, x_img)| {
+                im2col_image(x_img, s, cols);
+                for row in y_img.chunks_exact_mut(k) {
+                    row.copy_from_slice(b);
+                }
+                gemm(
+                    (p, k, kdim),
+                    y_img,
+                    (k, 1),
+                    cols,
+                    (kdim, 1),
+                    w,
+                    (1, kdim),
+                    true,
+                );
+                if act {
+                    for v in y_img.iter_mut() {
+                        *v = elu(*v);
+                    }
+                }
+            },
+        );
+    y
+}
+
+/// Gradient through the ELU, from its output: `g * (y > 0 ? 1 : y + 1)`.
+pub fn elu_backward(y: &[f32], g: &[f32]) -> Vec<f32> {
+    assert_eq!(y.len(), g.len());
+    y.iter()
+        .zip(g)
+        .map(|(&y, &g)| if y > 0.0 { g } else { g * (y + 1.0) })
+        .collect()
+}
+
+/// Gradients of a convolution given `dy` (the gradient of its pre-activation output):
+/// `(dx, dw, db)`; `dx` is empty when `need_dx` is false (the first layer: its input is
+/// the image, which needs no gradient).
+pub fn conv_backward(
+    x: &[f32],
+    w: &[f32],
+    dy: &[f32],
+    s: &ConvShape,
+    need_dx: bool,
+) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    assert_eq!(x.len(), s.x_len());
+    assert_eq!(dy.len(), s.y_len());
+    let (p, k, kdim) = (s.positions(), s.k, s.kdim());
+    let img_in = s.h * s.w * s.c;
+    // Per-image partial weight gradients, reduced in a fixed order afterwards.
+    let partials: Vec<(Vec<f32>, Vec<f32>, Vec<f32>)> = x
+        .par_chunks(img_in)
+        .zip(dy.par_chunks(p * k))
+        .map(|(x_img, dy_img)| {
+            let mut cols = vec![0.0f32; p * kdim];
+            im2col_image(x_img, s, &mut cols);
+            let mut dw = vec![0.0f32; k * kdim];
+            // dw[k x kdim] = dy^T[k x p] * cols[p x kdim]
+            gemm(
+                (k, kdim, p),
+                &mut dw,
+                (kdim, 1),
+                dy_img,
+                (1, k),
+                &cols,
+                (kdim, 1),
+                false,
+            );
+            let mut db = vec![0.0f32; k];
+            for row in dy_img.chunks_exact(k) {
+                for (a, v) in db.iter_mut().zip(row) {
+                    *a += v;
+                }
+            }
+            let mut dx = Vec::new();
+            if need_dx {
+                // dcols[p x kdim] = dy[p x k] * w[k x kdim], then scatter-add (col2im).
+                gemm(
+                    (p, kdim, k),
+                    &mut cols,
+                    (kdim, 1),
+                    dy_img,
+                    (k, 1),
+                    w,
+                    (kdim, 1),
+                    false,
+                );
+                dx = vec![0.0f32; img_in];
+                let (ow, run) = (s.ow(), s.kw * s.c);
+                for oy in 0..s.oh() {
+                    for ox in 0..ow {
+                        let row = &cols[(oy * ow + ox) * kdim..][..kdim];
+                        for ky in 0..s.kh {
+                            let dst = ((oy * s.stride + ky) * s.w + ox * s.stride) * s.c;
+                            for (d, v) in dx[dst..dst + run]
+                                .iter_mut()
+                                .zip(&row[ky * run..(ky + 1) * run])
+                            {
+                                *d += v;
+                            }
+                        }
+                    }
+                }
+            }
+            (dx, dw, db)
+        })
+        .collect();
+    let mut dw = vec![0.0f32; k * kdim];
+    let mut db = vec![0.0f32; k];
+    let mut dx = Vec::with_capacity(if need_dx { x.len() } else { 0 });
+    for (pdx, pdw, pdb) in partials {
+        for (a, v) in dw.iter_mut().zip(&pdw) {
+            *a += v;
+        }
+        for (a, v) in db.iter_mut().zip(&pdb) {
+            *a += v;
+        }
+        dx.extend_from_slice(&pdx);
+    }
+    (dx, dw, db)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn naive_conv(x: &[f32], w: &[f32], b: &[f32], s: &ConvShape) -> Vec<f32> {
+        let mut y = vec![0.0; s.y_len()];
+        for n in 0..s.n {
+            for oy in 0..s.oh() {
+                for ox in 0..s.ow() {
+                    for k in 0..s.k {
+                        let mut acc = b[k];
+                        for ky in 0..s.kh {
+                            for kx in 0..s.kw {
+                                for c in 0..s.c {
+                                    let xi =
+                                        ((n * s.h + oy * s.stride + ky) * s.w + ox * s.stride + kx)
+                                            * s.c
+                                            + c;
+                                    let wi = ((k * s.kh + ky) * s.kw + kx) * s.c + c;
+                                    acc += x[xi] * w[wi];
+                                }
+                            }
+                        }
+                        y[((n * s.oh() + oy) * s.ow() + ox) * s.k + k] = acc;
+                    }
+                }
+            }
+        }
+        y
+    }
+
+    fn data(len: usize, seed: u32) -> Vec<f32> {
+        (0..len)
+            .map(|i| (((i as u32).wrapping_mul(2_654_435_761) ^ seed) % 1000) as f32 / 500.0 - 1.0)
+            .collect()
+    }
+
+    #[test]
+    fn forward_matches_a_direct_loop() {
+        let s = ConvShape {
+            n: 2,
+            h: 9,
+            w: 12,
+            c: 3,
+            k: 4,
+            kh: 3,
+            kw: 5,
+            stride: 2,
+        };
+        let (x, w, b) = (data(s.x_len(), 1), data(s.w_len(), 2), data(s.k, 3));
+        let y = conv_forward(&x, &w, &b, &s, false);
+        let r = naive_conv(&x, &w, &b, &s);
+        for (a, b) in y.iter().zip(&r) {
+            assert!((a - b).abs() < 1e-4, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn backward_matches_finite_differences() {
+        let s = ConvShape {
+            n: 2,
+            h: 7,
+            w: 8,
+            c: 2,
+            k: 3,
+            kh: 3,
+            kw: 3,
+            stride: 2,
+        };
+        let (x, w, b) = (data(s.x_len(), 4), data(s.w_len(), 5), data(s.k, 6));
+        let g = data(s.y_len(), 7);
+        // Loss = sum(g * conv(x)).
+        let loss = |x: &[f32], w: &[f32], b: &[f32]| -> f64 {
+            naive_conv(x, w, b, &s)
+                .iter()
+                .zip(&g)
+                .map(|(a, b)| f64::from(a * b))
+                .sum()
+        };
+        let (dx, dw, db) = conv_backward(&x, &w, &g, &s, true);
+        let eps = 1e-2f32;
+        for (i, d) in dw.iter().enumerate() {
+            let (mut wp, mut wm) = (w.clone(), w.clone());
+            wp[i] += eps;
+            wm[i] -= eps;
+            let fd = (loss(&x, &wp, &b) - loss(&x, &wm, &b)) / (2.0 * f64::from(eps));
+            assert!((f64::from(*d) - fd).abs() < 1e-2, "dw[{i}] {d} vs {fd}");
+        }
+        for (i, d) in dx.iter().enumerate().step_by(3) {
+            let (mut xp, mut xm) = (x.clone(), x.clone());
+            xp[i] += eps;
+            xm[i] -= eps;
+            let fd = (loss(&xp, &w, &b) - loss(&xm, &w, &b)) / (2.0 * f64::from(eps));
+            assert!((f64::from(*d) - fd).abs() < 1e-2, "dx[{i}] {d} vs {fd}");
+        }
+        let sums: Vec<f32> = (0..s.k)
+            .map(|k| g.iter().skip(k).step_by(s.k).sum())
+            .collect();
+        for (a, b) in db.iter().zip(&sums) {
+            assert!((a - b).abs() < 1e-4);
+        }
+    }
+
+    #[test]
+    fn linear_matches_a_direct_loop() {
+        let (m, k, n) = (3, 5, 4);
+        let (x, w, b) = (data(m * k, 8), data(n * k, 9), data(n, 10));
+        let y = linear_forward(&x, &w, &b, (m, k, n));
+        for i in 0..m {
+            for j in 0..n {
+                let r: f32 = b[j] + (0..k).map(|t| x[i * k + t] * w[j * k + t]).sum::<f32>();
+                assert!((y[i * n + j] - r).abs() < 1e-5);
+            }
+        }
+    }
+}

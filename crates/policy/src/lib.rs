@@ -1,0 +1,29 @@
+//! The lanekeep learner: images and labels in, steering out. Knows nothing of cars.
+//!
+//! - [`model`]: the thesis's PilotNet variant (layer shapes and the 484,091-parameter
+//!   count in its docs), NHWC, seeded initialisation and dropout.
+//! - [`kernels`] and [`ops`]: the CPU convolution as im2col + one gemm with bias and ELU
+//!   fused, its weight and input gradients as gemms (no input gradient for the first
+//!   layer), wired into candle's autograd as custom ops. On other devices (the `cuda`
+//!   feature) the model uses candle's stock convolution instead.
+//! - [`train`]: Adam (lr 1e-4), batch 50, MSE, L2 1e-4, dropout keep 0.8, seeded split,
+//!   shuffling and masks, validation MSE per epoch.
+//! - [`ewc`]: EWC with per-task anchors and online EWC; output and empirical Fishers.
+//! - [`rehearsal`]: reservoir (Vitter's algorithm R) and FIFO buffers.
+//! - [`checkpoint`]: safetensors weights plus JSON metadata, EWC anchors included.
+
+pub mod checkpoint;
+pub mod error;
+pub mod ewc;
+pub mod kernels;
+pub mod model;
+pub mod ops;
+pub mod rehearsal;
+pub mod train;
+
+pub use checkpoint::{Checkpoint, load_checkpoint, save_checkpoint};
+pub use error::{PolicyError, Result};
+pub use ewc::{Anchor, Ewc, EwcMode, FisherKind, ParamMap, diagonal_fisher};
+pub use model::{Architecture, Dropout, FRAME_BYTES, PilotNet, images_to_tensor};
+pub use rehearsal::{Fifo, Reservoir};
+pub use train::{Examples, TrainConfig, TrainReport, evaluate_mse, train};

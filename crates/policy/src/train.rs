@@ -1,0 +1,264 @@
+//! Training: Adam, MSE, L2, dropout, seeded shuffling, a validation split, and the EWC
+//! penalty when there is one.
+
+use candle_core::Tensor;
+use candle_nn::optim::{AdamW, Optimizer, ParamsAdamW};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{PolicyError, Result};
+use crate::ewc::Ewc;
+use crate::model::{Dropout, FRAME_BYTES, PilotNet, images_to_tensor};
+
+/// Training settings (defaults: the thesis's table A.1).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Passes over the training split (75 for SafeDAGGER, 28 for the others in the thesis).
+    pub epochs: usize,
+    /// Examples per step.
+    pub batch_size: usize,
+    /// Adam's learning rate.
+    pub learning_rate: f64,
+    /// L2 regularisation: `l2 / 2 * sum w^2` over weights (not biases) added to the loss,
+    /// as TensorFlow's `l2_loss` does.
+    pub l2: f64,
+    /// Dropout keep probability on the hidden dense layers.
+    pub keep_prob: f64,
+    /// Fraction of the examples held out for validation (never trained on).
+    pub validation_fraction: f64,
+    /// Seed of the split, the shuffling and the dropout masks.
+    pub seed: u64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            epochs: 28,
+            batch_size: 50,
+            learning_rate: 1e-4,
+            l2: 1e-4,
+            keep_prob: 0.8,
+            validation_fraction: 0.1,
+            seed: 20180423,
+        }
+    }
+}
+
+impl TrainConfig {
+    /// Checks ranges.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(PolicyError::Config(m));
+        if self.batch_size == 0 {
+            return bad("batch_size must be at least 1".into());
+        }
+        if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
+            return bad(format!(
+                "learning_rate must be positive, got {}",
+                self.learning_rate
+            ));
+        }
+        if !(self.l2.is_finite() && self.l2 >= 0.0) {
+            return bad(format!("l2 must be >= 0, got {}", self.l2));
+        }
+        if !(self.keep_prob > 0.0 && self.keep_prob <= 1.0) {
+            return bad(format!(
+                "keep_prob must be in (0, 1], got {}",
+                self.keep_prob
+            ));
+        }
+        if !(0.0..0.9).contains(&self.validation_fraction) {
+            return bad(format!(
+                "validation_fraction must be in [0, 0.9), got {}",
+                self.validation_fraction
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Examples to learn from: `n` frames of 66x200 RGB and `n` steering labels.
+#[derive(Debug, Clone, Copy)]
+pub struct Examples<'a> {
+    /// `n * 66 * 200 * 3` bytes.
+    pub frames: &'a [u8],
+    /// `n` labels.
+    pub labels: &'a [f32],
+}
+
+impl Examples<'_> {
+    /// Number of examples.
+    pub fn len(&self) -> usize {
+        self.labels.len()
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.labels.is_empty()
+    }
+
+    fn check(&self) -> Result<()> {
+        if self.frames.len() != self.labels.len() * FRAME_BYTES {
+            return Err(PolicyError::Shape(format!(
+                "{} labels but {} bytes of frames ({} per frame)",
+                self.labels.len(),
+                self.frames.len(),
+                FRAME_BYTES
+            )));
+        }
+        if let Some(i) = self.labels.iter().position(|v| !v.is_finite()) {
+            return Err(PolicyError::Shape(format!("label {i} is not finite")));
+        }
+        Ok(())
+    }
+
+    fn batch(&self, idx: &[usize]) -> (Vec<u8>, Vec<f32>) {
+        let mut f = Vec::with_capacity(idx.len() * FRAME_BYTES);
+        let mut l = Vec::with_capacity(idx.len());
+        for &i in idx {
+            f.extend_from_slice(&self.frames[i * FRAME_BYTES..(i + 1) * FRAME_BYTES]);
+            l.push(self.labels[i]);
+        }
+        (f, l)
+    }
+}
+
+/// What training did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainReport {
+    /// Mean training MSE per epoch (without regularisation, with dropout).
+    pub train_mse: Vec<f64>,
+    /// Validation MSE per epoch (no dropout), if there is a validation split.
+    pub validation_mse: Vec<f64>,
+    /// Examples trained on / held out.
+    pub train_examples: usize,
+    /// Held-out examples.
+    pub validation_examples: usize,
+    /// Wall time, seconds.
+    pub seconds: f64,
+}
+
+/// Mean squared error of `net` on `data`, in evaluation mode, in batches.
+pub fn evaluate_mse(net: &PilotNet, data: &Examples<'_>, batch: usize) -> Result<f64> {
+    data.check()?;
+    if data.is_empty() {
+        return Ok(f64::NAN);
+    }
+    let idx: Vec<usize> = (0..data.len()).collect();
+    let mut sum = 0.0;
+    for chunk in idx.chunks(batch.max(1)) {
+        let (f, l) = data.batch(chunk);
+        let pred = net.predict(&f)?;
+        sum += pred
+            .iter()
+            .zip(&l)
+            .map(|(p, y)| f64::from(p - y).powi(2))
+            .sum::<f64>();
+    }
+    Ok(sum / data.len() as f64)
+}
+
+/// Trains `net` on `data` (a seeded `validation_fraction` held out), with the EWC penalty
+/// of `ewc` when given. `progress(step, total_steps)` is called after every step.
+pub fn train(
+    net: &PilotNet,
+    data: &Examples<'_>,
+    cfg: &TrainConfig,
+    ewc: Option<&Ewc>,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<TrainReport> {
+    cfg.validate()?;
+    data.check()?;
+    let t0 = std::time::Instant::now();
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let mut order: Vec<usize> = (0..data.len()).collect();
+    order.shuffle(&mut rng);
+    let n_val = (data.len() as f64 * cfg.validation_fraction).round() as usize;
+    let (val_idx, train_idx) = order.split_at(n_val);
+    if train_idx.is_empty() {
+        return Err(PolicyError::Config(format!(
+            "no training examples left of {}",
+            data.len()
+        )));
+    }
+    let (vf, vl) = data.batch(val_idx);
+    let val = Examples {
+        frames: &vf,
+        labels: &vl,
+    };
+    let mut train_idx = train_idx.to_vec();
+    let mut shuffle_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5348_5546);
+    let mut dropout_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x4452_4F50);
+    let mut opt = AdamW::new(
+        net.vars(),
+        ParamsAdamW {
+            lr: cfg.learning_rate,
+            weight_decay: 0.0,
+            ..ParamsAdamW::default()
+        },
+    )?;
+    let weights: Vec<Tensor> = net
+        .params()
+        .iter()
+        .filter(|(n, _)| n.ends_with(".weight"))
+        .map(|(_, v)| v.as_tensor().clone())
+        .collect();
+    let steps_per_epoch = train_idx.len().div_ceil(cfg.batch_size);
+    let total = steps_per_epoch * cfg.epochs;
+    let mut report = TrainReport {
+        train_mse: Vec::new(),
+        validation_mse: Vec::new(),
+        train_examples: train_idx.len(),
+        validation_examples: n_val,
+        seconds: 0.0,
+    };
+    let mut step = 0;
+    for epoch in 1..=cfg.epochs {
+        train_idx.shuffle(&mut shuffle_rng);
+        let mut sum = 0.0;
+        for (b, chunk) in train_idx.chunks(cfg.batch_size).enumerate() {
+            let (f, l) = data.batch(chunk);
+            let x = images_to_tensor(&f, net.device())?;
+            let y = Tensor::from_vec(l, chunk.len(), net.device())?;
+            let pred = net.forward(
+                &x,
+                Some(Dropout {
+                    keep: cfg.keep_prob,
+                    rng: &mut dropout_rng,
+                }),
+            )?;
+            let mse = (pred - y)?.sqr()?.mean_all()?;
+            let mut loss = mse.clone();
+            if cfg.l2 > 0.0 {
+                let mut l2 = weights[0].sqr()?.sum_all()?;
+                for w in &weights[1..] {
+                    l2 = (l2 + w.sqr()?.sum_all()?)?;
+                }
+                loss = (loss + (l2 * (0.5 * cfg.l2))?)?;
+            }
+            if let Some(p) = ewc.map(|e| e.penalty(net)).transpose()?.flatten() {
+                loss = (loss + p)?;
+            }
+            let value = loss.to_scalar::<f32>()?;
+            if !value.is_finite() {
+                return Err(PolicyError::Diverged {
+                    epoch,
+                    batch: b + 1,
+                    value,
+                });
+            }
+            opt.backward_step(&loss)?;
+            sum += f64::from(mse.to_scalar::<f32>()?) * chunk.len() as f64;
+            step += 1;
+            progress(step, total);
+        }
+        report.train_mse.push(sum / train_idx.len() as f64);
+        if !val.is_empty() {
+            report.validation_mse.push(evaluate_mse(net, &val, 100)?);
+        }
+    }
+    report.seconds = t0.elapsed().as_secs_f64();
+    Ok(report)
+}
