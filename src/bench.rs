@@ -312,7 +312,7 @@ pub fn policy(args: &PolicyBenchArgs) -> Result<()> {
     pool.install(|| -> Result<()> {
         let dev = candle_core::Device::Cpu;
         let net = PilotNet::new(Architecture::default(), 1, &dev)?;
-        let n = 50 * args.steps.max(1);
+        let n = (50 * args.steps.max(1)).max(100);
         // Deterministic pseudo-images: a gradient plus a per-image stripe.
         let frames: Vec<u8> = (0..n * FRAME_BYTES)
             .map(|i| ((i * 7 + i / FRAME_BYTES * 13) % 251) as u8)

@@ -11,6 +11,7 @@ mod output;
 mod record_cmd;
 mod render_cmd;
 mod track_cmd;
+mod train_cmd;
 
 /// Headless, deterministic lane-keeping simulator with an imitation-learning loop.
 ///
@@ -38,6 +39,8 @@ enum Command {
     Render(render_cmd::RenderArgs),
     /// Record expert demonstrations (camera frames, steering labels, provenance) into a dataset.
     Record(record_cmd::RecordArgs),
+    /// Train the PilotNet policy on datasets (behaviour cloning) and save a checkpoint.
+    Train(train_cmd::TrainArgs),
     /// Inspect, verify and export datasets.
     #[command(subcommand)]
     Dataset(record_cmd::DatasetCommand),
@@ -123,6 +126,7 @@ fn main() -> ExitCode {
         Command::Render(args) => render_cmd::run(&args),
         Command::Record(args) => record_cmd::record(&args),
         Command::Dataset(cmd) => record_cmd::dataset(&cmd),
+        Command::Train(args) => train_cmd::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

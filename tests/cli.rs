@@ -371,3 +371,57 @@ fn render_and_drive_frames_write_pngs() {
     assert_eq!(size(&run.join("frame-00050.png")), (800, 600));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn train_a_policy_on_a_recorded_dataset() {
+    let dir = tmp("train");
+    let ds = dir.join("ds");
+    ok(&[
+        "record",
+        "--track",
+        "tests/fixtures/short_curves.toml",
+        "--samples",
+        "60",
+        "--out",
+        ds.to_str().unwrap(),
+    ]);
+    let model = dir.join("models/base");
+    let out = ok(&[
+        "train",
+        "--dataset",
+        ds.to_str().unwrap(),
+        "--epochs",
+        "2",
+        "--seed",
+        "5",
+        "--out",
+        model.to_str().unwrap(),
+    ]);
+    assert!(
+        out.contains("trained on 54 examples (6 held out) for 2 epochs"),
+        "{out}"
+    );
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("models/base.json")).unwrap())
+            .unwrap();
+    assert_eq!(meta["parameter_count"], 484_091);
+    assert_eq!(meta["info"]["examples"], 60);
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("models/base.train.json")).unwrap())
+            .unwrap();
+    assert_eq!(report["validation_mse"].as_array().unwrap().len(), 2);
+    assert!(dir.join("models/base.safetensors").exists());
+    // A damaged dataset stops training before anything is written.
+    std::fs::write(ds.join("labels.csv"), "index\n").unwrap();
+    let bad = lanekeep(&[
+        "train",
+        "--dataset",
+        ds.to_str().unwrap(),
+        "--out",
+        dir.join("m2").to_str().unwrap(),
+    ]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("labels.csv"));
+    assert!(!dir.join("m2.json").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
