@@ -242,15 +242,16 @@ fn drive_saving_frames(
     let out = dir.join(format!("{}-run{run}", nt.stem));
     ensure_dir(&out)?;
     let mut full = Vec::new();
-    let rec = drive_with_camera(&nt.track, cfg, run_seed, &mut r, driver, |d| {
-        let k = d.obs.decision;
-        let png = d.input.to_png()?;
+    driver.reset();
+    let rec = drive_with_camera(&nt.track, cfg, run_seed, &mut r, |obs, input| {
+        let k = obs.decision;
+        let png = input.to_png()?;
         write_atomic(&out.join(format!("input-{k:05}.png")), &png)
             .map_err(|e| lanekeep_imitation::ImitationError::Config(e.to_string()))?;
         if args.full_frames_every > 0 && k % args.full_frames_every == 0 {
-            full.push((k, camera_pose(&cam, &d.obs.body)));
+            full.push((k, camera_pose(&cam, &obs.body)));
         }
-        Ok(true)
+        Ok(Some(driver.steer(obs)))
     })?;
     for (k, pose) in full {
         let frame = r.render_frame(&pose)?;

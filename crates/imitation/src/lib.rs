@@ -6,13 +6,21 @@
 //! - [`dataset`]: the documented on-disk dataset format (streamed appends, manifest with
 //!   checksums, CSV labels) with a reader that refuses truncated or corrupt data.
 //! - [`record`]: the expert's demonstrations (the thesis's initial 901 frames).
+//! - [`safety`]: who drives: the rule by which the expert takes over from the policy and
+//!   hands back (lane offset, heading error, SafeDAgger's disagreement for k frames).
+//! - [`supervise`]: the policy at the wheel under that rule, with a camera, counting
+//!   takeovers.
 
 pub mod camera_loop;
 pub mod dataset;
 pub mod error;
 pub mod record;
+pub mod safety;
+pub mod supervise;
 
-pub use camera_loop::{Decision, camera_pose, drive_with_camera};
+pub use camera_loop::{camera_pose, drive_with_camera};
 pub use dataset::{Controller, Dataset, DatasetWriter, FrameShape, Manifest, SampleMeta};
 pub use error::{ImitationError, Result};
 pub use record::{RecordPlan, RecordSummary, record_expert};
+pub use safety::{InControl, SafetyConfig, SafetyRule, Trigger, Verdict};
+pub use supervise::{PolicyDriver, Supervised, SupervisedRun, drive_supervised};

@@ -62,38 +62,33 @@ pub fn record_expert(
         }
         runs += 1;
         let run_seed = seed::run_seed(plan.seed, &plan.track_name, runs);
-        let rec = drive_with_camera(
-            track,
-            cfg,
-            run_seed,
-            renderer,
-            &mut expert as &mut dyn Driver,
-            |d| {
-                if written >= plan.samples {
-                    return Ok(false);
-                }
-                let f = &d.obs.frenet;
-                writer.push(
-                    &d.input.rgb,
-                    &SampleMeta {
-                        steering: d.steer,
-                        iteration: plan.iteration,
-                        track: plan.track_name.clone(),
-                        run: runs,
-                        decision: d.obs.decision,
-                        s_m: f.s,
-                        lateral_m: f.lateral_offset,
-                        heading_error_rad: f.heading_error,
-                        driver: Controller::Expert,
-                        safe: true,
-                        seed: run_seed,
-                    },
-                )?;
-                written += 1;
-                progress(written);
-                Ok(true)
-            },
-        )?;
+        expert.reset();
+        let rec = drive_with_camera(track, cfg, run_seed, renderer, |obs, input| {
+            if written >= plan.samples {
+                return Ok(None);
+            }
+            let steer = expert.command(obs);
+            let f = &obs.frenet;
+            writer.push(
+                &input.rgb,
+                &SampleMeta {
+                    steering: steer,
+                    iteration: plan.iteration,
+                    track: plan.track_name.clone(),
+                    run: runs,
+                    decision: obs.decision,
+                    s_m: f.s,
+                    lateral_m: f.lateral_offset,
+                    heading_error_rad: f.heading_error,
+                    driver: Controller::Expert,
+                    safe: true,
+                    seed: run_seed,
+                },
+            )?;
+            written += 1;
+            progress(written);
+            Ok(Some(steer))
+        })?;
         simulated += rec.duration_s;
         writer.commit()?;
     }

@@ -1,0 +1,107 @@
+//! The learned policy at the wheel with the expert watching: the closed loop of
+//! SafeDAgger's collection and of the evaluation's intervention count.
+
+use lanekeep_policy::PilotNet;
+use lanekeep_render::{Image, Renderer};
+use lanekeep_sim::{Driver, Observation, PurePursuit, RunRecord, SimConfig};
+use lanekeep_track::Track;
+
+use crate::camera_loop::drive_with_camera;
+use crate::error::Result;
+use crate::safety::{InControl, SafetyConfig, SafetyRule, Verdict};
+
+/// A [`Driver`] that steers with a PilotNet from the camera frame.
+pub struct PolicyDriver<'a> {
+    net: &'a PilotNet,
+}
+
+impl<'a> PolicyDriver<'a> {
+    /// Drives with `net`.
+    pub fn new(net: &'a PilotNet) -> Self {
+        Self { net }
+    }
+}
+
+impl Driver for PolicyDriver<'_> {
+    fn name(&self) -> &str {
+        "policy"
+    }
+
+    fn steer(&mut self, obs: &Observation<'_>) -> f64 {
+        let Some(frame) = obs.camera else {
+            tracing::warn!("policy driver without a camera frame: steering straight");
+            return 0.0;
+        };
+        match self.net.predict(&frame.rgb) {
+            Ok(v) => f64::from(v[0]),
+            Err(e) => {
+                tracing::warn!(error = %e, "policy inference failed: steering straight");
+                0.0
+            }
+        }
+    }
+}
+
+/// One supervised decision.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Supervised {
+    /// The policy's command.
+    pub policy_cmd: f64,
+    /// The expert's command (the label).
+    pub expert_cmd: f64,
+    /// What the safety rule decided.
+    pub verdict: Verdict,
+}
+
+/// A supervised run's record and its takeover count.
+#[derive(Debug, Clone)]
+pub struct SupervisedRun {
+    /// The episode.
+    pub record: RunRecord,
+    /// Expert takeovers (interventions) during it.
+    pub takeovers: u32,
+    /// Decisions with the expert in control.
+    pub expert_decisions: u64,
+}
+
+/// Drives `policy` on `track` with the expert taking over by `safety`'s rule, calling
+/// `on_decision(obs, input, supervised)` at every decision (return `false` to stop).
+pub fn drive_supervised(
+    track: &Track,
+    cfg: &SimConfig,
+    seed: u64,
+    renderer: &mut Renderer,
+    policy: &mut dyn Driver,
+    safety: &SafetyConfig,
+    mut on_decision: impl FnMut(&Observation<'_>, &Image, &Supervised) -> Result<bool>,
+) -> Result<SupervisedRun> {
+    let mut rule = SafetyRule::new(*safety);
+    let mut expert = PurePursuit::default();
+    policy.reset();
+    let mut expert_decisions = 0;
+    let record = drive_with_camera(track, cfg, seed, renderer, |obs, input| {
+        let policy_cmd = policy.steer(obs);
+        let expert_cmd = expert.command(obs);
+        let verdict = rule.decide(&obs.frenet, policy_cmd, expert_cmd);
+        let s = Supervised {
+            policy_cmd,
+            expert_cmd,
+            verdict,
+        };
+        if !on_decision(obs, input, &s)? {
+            return Ok(None);
+        }
+        Ok(Some(match verdict.control {
+            InControl::Expert => {
+                expert_decisions += 1;
+                expert_cmd
+            }
+            InControl::Policy => policy_cmd,
+        }))
+    })?;
+    Ok(SupervisedRun {
+        record,
+        takeovers: rule.takeovers(),
+        expert_decisions,
+    })
+}

@@ -1,0 +1,95 @@
+//! The policy at the wheel with the expert taking over (needs a graphics adapter).
+
+use std::path::Path;
+
+use candle_core::Device;
+use lanekeep_imitation::{InControl, PolicyDriver, SafetyConfig, drive_supervised};
+use lanekeep_policy::{Architecture, PilotNet};
+use lanekeep_render::{Backend, CameraConfig, Renderer, SceneConfig};
+use lanekeep_sim::{Constant, EndReason, SimConfig};
+use lanekeep_track::Track;
+
+fn fixture(name: &str) -> Track {
+    Track::load(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../tests/fixtures/{name}.toml")),
+    )
+    .unwrap()
+}
+
+#[test]
+fn the_expert_rescues_a_bad_policy_and_the_takeovers_are_counted() {
+    let t = fixture("short_curves");
+    let mut r = Renderer::new(
+        &t,
+        &CameraConfig::default(),
+        &SceneConfig::default(),
+        Backend::Auto,
+    )
+    .unwrap();
+    let cfg = SimConfig::default();
+    // Alone, a policy that always steers left ends in the oncoming lane...
+    let alone = lanekeep_sim::run_episode(&t, &cfg, &mut Constant(0.15), 3).unwrap();
+    assert_eq!(alone.end, EndReason::OppositeLane);
+    // ...supervised, the expert takes over again and again and the run finishes.
+    let mut expert_frames = 0u64;
+    let mut triggers = 0u32;
+    let mut max_lat: f64 = 0.0;
+    let run = drive_supervised(
+        &t,
+        &cfg,
+        3,
+        &mut r,
+        &mut Constant(0.15),
+        &SafetyConfig::default(),
+        |obs, input, s| {
+            assert_eq!(input.rgb.len(), 200 * 66 * 3);
+            expert_frames += u64::from(s.verdict.control == InControl::Expert);
+            triggers += u32::from(s.verdict.takeover.is_some());
+            max_lat = max_lat.max(obs.frenet.lateral_offset.abs());
+            Ok(true)
+        },
+    )
+    .unwrap();
+    assert!(run.record.finished, "{:?}", run.record.end);
+    assert!(run.takeovers >= 2, "takeovers {}", run.takeovers);
+    assert_eq!(run.takeovers, triggers);
+    assert_eq!(run.expert_decisions, expert_frames);
+    assert!(
+        max_lat < 1.75 - 0.2,
+        "came within {max_lat} m of the centre line"
+    );
+}
+
+#[test]
+fn a_pilotnet_drives_from_camera_frames() {
+    let t = fixture("short_straight");
+    let mut r = Renderer::new(
+        &t,
+        &CameraConfig::default(),
+        &SceneConfig::default(),
+        Backend::Auto,
+    )
+    .unwrap();
+    let net = PilotNet::new(Architecture::default(), 1, &Device::Cpu).unwrap();
+    let mut seen = Vec::new();
+    let run = drive_supervised(
+        &t,
+        &SimConfig::default(),
+        9,
+        &mut r,
+        &mut PolicyDriver::new(&net),
+        &SafetyConfig::default(),
+        |_, input, s| {
+            // The command comes from this very frame.
+            let p = f64::from(net.predict(&input.rgb).unwrap()[0]);
+            assert_eq!(p, s.policy_cmd);
+            seen.push(s.policy_cmd);
+            Ok(seen.len() < 40)
+        },
+    )
+    .unwrap();
+    assert_eq!(seen.len(), 40);
+    assert!(run.record.duration_s > 7.0);
+    // Different frames give different commands: the network looks at the camera.
+    assert!(seen.iter().any(|v| (v - seen[0]).abs() > 1e-7));
+}
