@@ -29,6 +29,11 @@ use serde::{Deserialize, Serialize};
 use crate::error::{PolicyError, Result};
 use crate::model::{FRAME_BYTES, PilotNet, images_to_tensor};
 
+/// The thesis's EWC strength.
+pub const DEFAULT_LAMBDA: f64 = 5000.0;
+/// Examples held out per task for its Fisher in the thesis.
+pub const DEFAULT_FISHER_SAMPLES: usize = 80;
+
 /// Which diagonal Fisher to compute.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

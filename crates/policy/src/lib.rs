@@ -23,7 +23,10 @@ pub mod train;
 
 pub use checkpoint::{Checkpoint, load_checkpoint, save_checkpoint};
 pub use error::{PolicyError, Result};
-pub use ewc::{Anchor, Ewc, EwcMode, FisherKind, ParamMap, diagonal_fisher};
+pub use ewc::{
+    Anchor, DEFAULT_FISHER_SAMPLES, DEFAULT_LAMBDA, Ewc, EwcMode, FisherKind, ParamMap,
+    diagonal_fisher,
+};
 pub use model::{Architecture, Dropout, FRAME_BYTES, PilotNet, images_to_tensor};
-pub use rehearsal::{Fifo, Reservoir};
+pub use rehearsal::{DEFAULT_CAPACITY, Fifo, Reservoir};
 pub use train::{Examples, TrainConfig, TrainReport, evaluate_mse, train};

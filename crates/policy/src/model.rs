@@ -151,9 +151,13 @@ impl PilotNet {
             let data: Vec<f32> = if name.ends_with(".bias") {
                 vec![0.0; n]
             } else {
-                let fan_out = shape[0] * shape[1..shape.len() - 1].iter().product::<usize>();
-                let fan_in: usize = shape[1..].iter().product();
-                let fan_out = if shape.len() == 4 { fan_out } else { shape[0] };
+                // Convolutions [out, kh, kw, in]: fans scale with the receptive field.
+                let (fan_in, fan_out) = if shape.len() == 4 {
+                    let field = shape[1] * shape[2];
+                    (field * shape[3], field * shape[0])
+                } else {
+                    (shape[1], shape[0])
+                };
                 let limit = (6.0 / (fan_in + fan_out) as f64).sqrt();
                 (0..n)
                     .map(|_| rng.random_range(-limit..limit) as f32)

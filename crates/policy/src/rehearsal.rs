@@ -10,6 +10,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+/// The thesis's rehearsal buffer size.
+pub const DEFAULT_CAPACITY: usize = 23;
+
 /// Vitter's algorithm R over items of type `T`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Reservoir<T> {

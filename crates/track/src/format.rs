@@ -323,28 +323,20 @@ fn parse_element(path: &Path, number: usize, table: toml::Table) -> Result<Eleme
     };
     let value = toml::Value::Table(table);
     let de = |e: toml::de::Error| err(e.message().to_string());
-    let check_len = |len: f64, what: &str| -> Result<()> {
-        if !len.is_finite() {
-            return Err(err(format!("{what} must be finite, got {len}")));
+    // Lengths, angles and radii alike must be finite and positive.
+    let check_positive = |v: f64, what: &str| -> Result<()> {
+        if !v.is_finite() {
+            return Err(err(format!("{what} must be finite, got {v}")));
         }
-        if len <= 0.0 {
-            return Err(err(format!("{what} must be positive, got {len}")));
-        }
-        Ok(())
-    };
-    let check_radius = |r: f64, what: &str| -> Result<()> {
-        if !r.is_finite() {
-            return Err(err(format!("{what} must be finite, got {r}")));
-        }
-        if r <= 0.0 {
-            return Err(err(format!("{what} must be positive, got {r}")));
+        if v <= 0.0 {
+            return Err(err(format!("{what} must be positive, got {v}")));
         }
         Ok(())
     };
     match kind_name.as_str() {
         "straight" => {
             let s: StraightSpec = value.try_into().map_err(de)?;
-            check_len(s.length_m, "length_m")?;
+            check_positive(s.length_m, "length_m")?;
             Ok(ElementSpec {
                 kind: ElementKind::Straight,
                 length_m: s.length_m,
@@ -354,14 +346,14 @@ fn parse_element(path: &Path, number: usize, table: toml::Table) -> Result<Eleme
         }
         "arc" => {
             let a: ArcSpec = value.try_into().map_err(de)?;
-            check_radius(a.radius_m, "radius_m")?;
+            check_positive(a.radius_m, "radius_m")?;
             let length = match (a.length_m, a.angle_deg) {
                 (Some(l), None) => {
-                    check_len(l, "length_m")?;
+                    check_positive(l, "length_m")?;
                     l
                 }
                 (None, Some(deg)) => {
-                    check_len(deg, "angle_deg")?;
+                    check_positive(deg, "angle_deg")?;
                     if deg >= 360.0 {
                         return Err(err(format!(
                             "angle_deg {deg} makes a full circle or more: the route would cross itself"
@@ -384,12 +376,12 @@ fn parse_element(path: &Path, number: usize, table: toml::Table) -> Result<Eleme
         }
         "clothoid" => {
             let c: ClothoidSpec = value.try_into().map_err(de)?;
-            check_len(c.length_m, "length_m")?;
+            check_positive(c.length_m, "length_m")?;
             let curv = |r: Option<f64>, what: &str| -> Result<f64> {
                 match r {
                     None => Ok(0.0),
                     Some(r) => {
-                        check_radius(r, what)?;
+                        check_positive(r, what)?;
                         Ok(c.direction.sign() / r)
                     }
                 }
