@@ -7,7 +7,8 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use lanekeep_imitation::{camera_pose, drive_with_camera};
+use lanekeep_imitation::{PolicyDriver, camera_pose, drive_with_camera};
+use lanekeep_policy::{PilotNet, load_checkpoint};
 use lanekeep_render::{CameraConfig, Renderer, SceneConfig};
 use lanekeep_report::{MapOptions, MapPath, write_atomic, write_map};
 use lanekeep_sim::{Driver, EndReason, PurePursuit, RunRecord, SimConfig, run_episode, seed};
@@ -51,6 +52,9 @@ pub struct DriveArgs {
     /// Graphics backend for --frames.
     #[arg(long, value_enum, default_value_t = crate::render_cmd::BackendArg::Auto)]
     pub backend: crate::render_cmd::BackendArg,
+    /// Checkpoint for `--driver policy` (path without extension, as `lanekeep train --out`).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
     /// Pure-pursuit look-ahead, metres.
     #[arg(long, default_value_t = 6.0)]
     pub lookahead: f64,
@@ -86,9 +90,10 @@ struct Resolved<'a> {
     sim: &'a SimConfig,
 }
 
-fn make_driver(kind: DriverKind, args: &DriveArgs) -> Box<dyn Driver + Send> {
-    match kind {
-        DriverKind::Expert => Box::new(PurePursuit::new(args.lookahead, 0.1)),
+fn make_driver<'a>(args: &DriveArgs, net: Option<&'a PilotNet>) -> Box<dyn Driver + Send + 'a> {
+    match (args.driver, net) {
+        (DriverKind::Policy, Some(net)) => Box::new(PolicyDriver::new(net)),
+        _ => Box::new(PurePursuit::new(args.lookahead, 0.1)),
     }
 }
 
@@ -103,12 +108,19 @@ pub fn run(args: &DriveArgs) -> Result<()> {
             args.lookahead
         );
     }
+    let net = match (args.driver, &args.model) {
+        (DriverKind::Policy, Some(m)) => Some(load_checkpoint(m, &candle_core::Device::Cpu)?.net),
+        (DriverKind::Policy, None) => {
+            anyhow::bail!("--driver policy needs --model PATH (a checkpoint from lanekeep train)")
+        }
+        (DriverKind::Expert, _) => None,
+    };
     let tracks = load_tracks(&args.tracks)?;
     let cfg = load_sim_config(args.sim_config.as_deref())?;
     ensure_dir(&args.out)?;
     let traj_dir = args.out.join("trajectories");
     ensure_dir(&traj_dir)?;
-    let driver_name = make_driver(args.driver, args).name().to_string();
+    let driver_name = make_driver(args, net.as_ref()).name().to_string();
     write_json(
         &args.out.join("config.json"),
         &Resolved {
@@ -144,11 +156,21 @@ pub fn run(args: &DriveArgs) -> Result<()> {
         jobs.par_iter()
             .map(|&(t, r)| {
                 let nt = &tracks[t];
-                let mut d = make_driver(args.driver, args);
+                let mut d = make_driver(args, net.as_ref());
                 let run_seed = seed::run_seed(args.seed, &nt.stem, r);
-                let rec = match &args.frames {
-                    None => run_episode(&nt.track, &cfg, &mut *d, run_seed)?,
-                    Some(dir) => drive_saving_frames(args, dir, nt, r, &cfg, &mut *d, run_seed)?,
+                // The policy sees only the camera; the expert needs it only for --frames.
+                let rec = if args.frames.is_none() && net.is_none() {
+                    run_episode(&nt.track, &cfg, &mut *d, run_seed)?
+                } else {
+                    drive_with_camera_saving(
+                        args,
+                        args.frames.as_deref(),
+                        nt,
+                        r,
+                        &cfg,
+                        &mut *d,
+                        run_seed,
+                    )?
                 };
                 bar.inc(1);
                 Ok(rec)
@@ -221,10 +243,10 @@ pub fn run(args: &DriveArgs) -> Result<()> {
     Ok(())
 }
 
-/// One run with the camera on, writing PNGs as it goes.
-fn drive_saving_frames(
+/// One run with the camera on, writing PNGs as it goes when `dir` is given.
+fn drive_with_camera_saving(
     args: &DriveArgs,
-    dir: &std::path::Path,
+    dir: Option<&std::path::Path>,
     nt: &NamedTrack,
     run: u32,
     cfg: &SimConfig,
@@ -239,12 +261,17 @@ fn drive_saving_frames(
         args.backend.into(),
     )
     .context("cannot start the renderer for --frames")?;
-    let out = dir.join(format!("{}-run{run}", nt.stem));
-    ensure_dir(&out)?;
+    let out = dir.map(|d| d.join(format!("{}-run{run}", nt.stem)));
+    if let Some(out) = &out {
+        ensure_dir(out)?;
+    }
     let mut full = Vec::new();
     driver.reset();
     let rec = drive_with_camera(&nt.track, cfg, run_seed, &mut r, |obs, input| {
         let k = obs.decision;
+        let Some(out) = &out else {
+            return Ok(Some(driver.steer(obs)));
+        };
         let png = input.to_png()?;
         write_atomic(&out.join(format!("input-{k:05}.png")), &png)
             .map_err(|e| lanekeep_imitation::ImitationError::Config(e.to_string()))?;
@@ -253,9 +280,11 @@ fn drive_saving_frames(
         }
         Ok(Some(driver.steer(obs)))
     })?;
-    for (k, pose) in full {
-        let frame = r.render_frame(&pose)?;
-        write_atomic(&out.join(format!("frame-{k:05}.png")), &frame.to_png()?)?;
+    if let Some(out) = &out {
+        for (k, pose) in full {
+            let frame = r.render_frame(&pose)?;
+            write_atomic(&out.join(format!("frame-{k:05}.png")), &frame.to_png()?)?;
+        }
     }
     Ok(rec)
 }

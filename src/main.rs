@@ -103,6 +103,8 @@ fn quiet_mesa_device_select() {
 pub enum DriverKind {
     /// The pure-pursuit expert (privileged pose and lane centre line).
     Expert,
+    /// A trained PilotNet (`--model`), steering from the camera alone.
+    Policy,
 }
 
 fn main() -> ExitCode {

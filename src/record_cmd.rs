@@ -44,7 +44,11 @@ pub struct RecordArgs {
 
 /// `lanekeep record`.
 pub fn record(args: &RecordArgs) -> Result<()> {
-    let DriverKind::Expert = args.driver;
+    if args.driver != DriverKind::Expert {
+        anyhow::bail!(
+            "record drives with --driver expert only: the expert's commands are the labels"
+        );
+    }
     let tracks = load_tracks(std::slice::from_ref(&args.track))?;
     let nt = &tracks[0];
     let cfg = load_sim_config(args.sim_config.as_deref())?;

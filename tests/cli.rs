@@ -411,6 +411,35 @@ fn train_a_policy_on_a_recorded_dataset() {
             .unwrap();
     assert_eq!(report["validation_mse"].as_array().unwrap().len(), 2);
     assert!(dir.join("models/base.safetensors").exists());
+    // The trained policy drives from the camera.
+    let drive_out = dir.join("eval");
+    ok(&[
+        "drive",
+        "--driver",
+        "policy",
+        "--model",
+        model.to_str().unwrap(),
+        "--track",
+        "tests/fixtures/short_straight.toml",
+        "--runs",
+        "1",
+        "--out",
+        drive_out.to_str().unwrap(),
+    ]);
+    let runs: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(drive_out.join("runs.json")).unwrap())
+            .unwrap();
+    assert_eq!(runs[0]["driver"], "policy");
+    assert!(runs[0]["distance_m"].as_f64().unwrap() > 1.0);
+    let no_model = lanekeep(&[
+        "drive",
+        "--driver",
+        "policy",
+        "--out",
+        drive_out.to_str().unwrap(),
+    ]);
+    assert!(!no_model.status.success());
+    assert!(String::from_utf8_lossy(&no_model.stderr).contains("--model"));
     // A damaged dataset stops training before anything is written.
     std::fs::write(ds.join("labels.csv"), "index\n").unwrap();
     let bad = lanekeep(&[
