@@ -87,6 +87,11 @@ struct Resolved<'a> {
     runs: u32,
     seed: u64,
     lookahead_m: f64,
+    /// Checkpoint of `--driver policy`.
+    model: Option<String>,
+    /// Graphics backend asked for when the camera is on: GL llvmpipe and Vulkan lavapipe
+    /// round a few pixels differently, and a policy's runs follow its frames.
+    backend: Option<String>,
     sim: &'a SimConfig,
 }
 
@@ -133,6 +138,9 @@ pub fn run(args: &DriveArgs) -> Result<()> {
             runs: args.runs,
             seed: args.seed,
             lookahead_m: args.lookahead,
+            model: args.model.as_ref().map(|m| m.display().to_string()),
+            backend: (net.is_some() || args.frames.is_some())
+                .then(|| format!("{:?}", args.backend).to_lowercase()),
             sim: &cfg,
         },
     )?;
@@ -154,27 +162,22 @@ pub fn run(args: &DriveArgs) -> Result<()> {
         .context("cannot start worker threads")?;
     let records: Vec<RunRecord> = pool.install(|| {
         jobs.par_iter()
-            .map(|&(t, r)| {
-                let nt = &tracks[t];
-                let mut d = make_driver(args, net.as_ref());
-                let run_seed = seed::run_seed(args.seed, &nt.stem, r);
-                // The policy sees only the camera; the expert needs it only for --frames.
-                let rec = if args.frames.is_none() && net.is_none() {
-                    run_episode(&nt.track, &cfg, &mut *d, run_seed)?
-                } else {
-                    drive_with_camera_saving(
-                        args,
-                        args.frames.as_deref(),
-                        nt,
-                        r,
-                        &cfg,
-                        &mut *d,
-                        run_seed,
-                    )?
-                };
-                bar.inc(1);
-                Ok(rec)
-            })
+            .map_init(
+                || None,
+                |renderer: &mut Option<Renderer>, &(t, r)| {
+                    let nt = &tracks[t];
+                    let mut d = make_driver(args, net.as_ref());
+                    let run_seed = seed::run_seed(args.seed, &nt.stem, r);
+                    // The policy sees only the camera; the expert needs it only for --frames.
+                    let rec = if args.frames.is_none() && net.is_none() {
+                        run_episode(&nt.track, &cfg, &mut *d, run_seed)?
+                    } else {
+                        drive_with_camera_saving(args, renderer, nt, r, &cfg, &mut *d, run_seed)?
+                    };
+                    bar.inc(1);
+                    Ok(rec)
+                },
+            )
             .collect::<Result<Vec<_>>>()
     })?;
     bar.finish_and_clear();
@@ -243,10 +246,10 @@ pub fn run(args: &DriveArgs) -> Result<()> {
     Ok(())
 }
 
-/// One run with the camera on, writing PNGs as it goes when `dir` is given.
+/// One run with the camera on, writing PNGs as it goes when `--frames` is given.
 fn drive_with_camera_saving(
     args: &DriveArgs,
-    dir: Option<&std::path::Path>,
+    renderer: &mut Option<Renderer>,
     nt: &NamedTrack,
     run: u32,
     cfg: &SimConfig,
@@ -254,20 +257,32 @@ fn drive_with_camera_saving(
     run_seed: u64,
 ) -> Result<RunRecord> {
     let cam = CameraConfig::default();
-    let mut r = Renderer::new(
-        &nt.track,
-        &cam,
-        &SceneConfig::default(),
-        args.backend.into(),
-    )
-    .context("cannot start the renderer for --frames")?;
+    // One renderer per worker thread, its scene swapped when the track changes.
+    let r = match renderer {
+        Some(r) => {
+            if r.track_source() != nt.track.source() {
+                r.load_track(&nt.track);
+            }
+            r
+        }
+        None => renderer.insert(
+            Renderer::new(
+                &nt.track,
+                &cam,
+                &SceneConfig::default(),
+                args.backend.into(),
+            )
+            .context("cannot start the renderer")?,
+        ),
+    };
+    let dir = args.frames.as_deref();
     let out = dir.map(|d| d.join(format!("{}-run{run}", nt.stem)));
     if let Some(out) = &out {
         ensure_dir(out)?;
     }
     let mut full = Vec::new();
     driver.reset();
-    let rec = drive_with_camera(&nt.track, cfg, run_seed, &mut r, |obs, input| {
+    let rec = drive_with_camera(&nt.track, cfg, run_seed, r, |obs, input| {
         let k = obs.decision;
         let Some(out) = &out else {
             return Ok(Some(driver.steer(obs)));

@@ -86,6 +86,33 @@ pub struct Renderer {
     scene: SceneConfig,
     adapter: String,
     triangles: usize,
+    track_source: std::path::PathBuf,
+}
+
+struct Built {
+    scene: Scene,
+    triangles: usize,
+}
+
+fn upload_scene(
+    device: &wgpu::Device,
+    track: &Track,
+    cfg: &SceneConfig,
+) -> (wgpu::Buffer, wgpu::Buffer, Built) {
+    let mut scene = build_scene(track, cfg);
+    let mesh = std::mem::take(&mut scene.mesh);
+    let vertices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some("vertices"),
+        contents: bytemuck::cast_slice(&mesh.vertices),
+        usage: wgpu::BufferUsages::VERTEX,
+    });
+    let indices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some("indices"),
+        contents: bytemuck::cast_slice(&mesh.indices),
+        usage: wgpu::BufferUsages::INDEX,
+    });
+    let triangles = mesh.indices.len() / 3;
+    (vertices, indices, Built { scene, triangles })
 }
 
 const INSTALL_HINT: &str = "no graphics adapter found. On a machine without a GPU install Mesa's software \
@@ -210,18 +237,7 @@ impl Renderer {
             cache: None,
         });
 
-        let mut built = build_scene(track, scene);
-        let mesh = std::mem::take(&mut built.mesh);
-        let vertices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("vertices"),
-            contents: bytemuck::cast_slice(&mesh.vertices),
-            usage: wgpu::BufferUsages::VERTEX,
-        });
-        let indices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("indices"),
-            contents: bytemuck::cast_slice(&mesh.indices),
-            usage: wgpu::BufferUsages::INDEX,
-        });
+        let (vertices, indices, built) = upload_scene(&device, track, scene);
         let (uniforms, bind_group) = Self::make_uniforms(&device, &bind_layout, 1);
         Ok(Self {
             device,
@@ -233,13 +249,30 @@ impl Renderer {
             bind_group,
             vertices,
             indices,
-            scene_chunks: built,
+            scene_chunks: built.scene,
+            track_source: track.source().to_path_buf(),
             targets: HashMap::new(),
             camera: *camera,
             scene: *scene,
             adapter: adapter_name,
-            triangles: mesh.indices.len() / 3,
+            triangles: built.triangles,
         })
+    }
+
+    /// Replaces the scene with `track`'s, keeping the device, pipeline and render
+    /// targets (much cheaper than a new renderer when one worker drives several tracks).
+    pub fn load_track(&mut self, track: &Track) {
+        let (v, i, built) = upload_scene(&self.device, track, &self.scene);
+        self.vertices = v;
+        self.indices = i;
+        self.triangles = built.triangles;
+        self.scene_chunks = built.scene;
+        self.track_source = track.source().to_path_buf();
+    }
+
+    /// The file of the track whose scene is loaded.
+    pub fn track_source(&self) -> &std::path::Path {
+        &self.track_source
     }
 
     fn make_uniforms(

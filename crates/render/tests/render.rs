@@ -186,3 +186,18 @@ fn golden_model_input() {
         r.adapter()
     );
 }
+
+#[test]
+fn loading_another_track_equals_a_fresh_renderer() {
+    let (a, b) = (fixture("short_straight"), fixture("short_curves"));
+    let mut reused = renderer(&a);
+    let cam = *reused.camera();
+    reused.render_input(&pose_at(&a, &cam, 10.0, 0.0)).unwrap();
+    reused.load_track(&b);
+    assert_eq!(reused.track_source(), b.source());
+    let pose = pose_at(&b, &cam, 40.0, 0.0);
+    assert_eq!(
+        reused.render_input(&pose).unwrap(),
+        renderer(&b).render_input(&pose).unwrap()
+    );
+}
