@@ -23,4 +23,6 @@ pub use dataset::{Controller, Dataset, DatasetWriter, FrameShape, Manifest, Samp
 pub use error::{ImitationError, Result};
 pub use record::{RecordPlan, RecordSummary, record_expert};
 pub use safety::{InControl, SafetyConfig, SafetyRule, Trigger, Verdict};
-pub use supervise::{PolicyDriver, Supervised, SupervisedRun, drive_supervised};
+pub use supervise::{
+    CollectPlan, PolicyDriver, Supervised, SupervisedRun, collect_supervised, drive_supervised,
+};

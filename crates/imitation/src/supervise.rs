@@ -105,3 +105,75 @@ pub fn drive_supervised(
         expert_decisions,
     })
 }
+
+/// What to collect in one supervised run.
+#[derive(Debug, Clone)]
+pub struct CollectPlan {
+    /// Track name for provenance (the file stem).
+    pub track_name: String,
+    /// Iteration number for provenance.
+    pub iteration: u32,
+    /// Run number for provenance.
+    pub run: u32,
+    /// Stop once the writer holds this many new samples.
+    pub budget: u64,
+}
+
+/// SafeDAgger's collection: drives `policy` under the safety rule and keeps the frames
+/// where the expert is in control plus each frame that triggered a takeover, labelled with
+/// the expert's command. Returns the run and how many samples it added.
+#[allow(clippy::too_many_arguments)]
+pub fn collect_supervised(
+    track: &Track,
+    cfg: &SimConfig,
+    seed: u64,
+    renderer: &mut Renderer,
+    policy: &mut dyn Driver,
+    safety: &SafetyConfig,
+    plan: &CollectPlan,
+    writer: &mut crate::dataset::DatasetWriter,
+) -> Result<(SupervisedRun, u64)> {
+    use crate::dataset::{Controller, SampleMeta};
+    let mut added = 0u64;
+    let run = drive_supervised(
+        track,
+        cfg,
+        seed,
+        renderer,
+        policy,
+        safety,
+        |obs, input, s| {
+            if added >= plan.budget {
+                return Ok(false);
+            }
+            if s.verdict.control == InControl::Expert {
+                let f = &obs.frenet;
+                writer.push(
+                    &input.rgb,
+                    &SampleMeta {
+                        steering: s.expert_cmd,
+                        iteration: plan.iteration,
+                        track: plan.track_name.clone(),
+                        run: plan.run,
+                        decision: obs.decision,
+                        s_m: f.s,
+                        lateral_m: f.lateral_offset,
+                        heading_error_rad: f.heading_error,
+                        // The trigger frame was driven by the policy; the rest by the expert.
+                        driver: if s.verdict.takeover.is_some() {
+                            Controller::Policy
+                        } else {
+                            Controller::Expert
+                        },
+                        safe: s.verdict.safe,
+                        seed,
+                    },
+                )?;
+                added += 1;
+            }
+            Ok(true)
+        },
+    )?;
+    writer.commit()?;
+    Ok((run, added))
+}

@@ -93,3 +93,92 @@ fn a_pilotnet_drives_from_camera_frames() {
     // Different frames give different commands: the network looks at the camera.
     assert!(seen.iter().any(|v| (v - seen[0]).abs() > 1e-7));
 }
+
+#[test]
+fn collection_keeps_expert_frames_and_takeover_triggers() {
+    use lanekeep_imitation::{
+        CollectPlan, Controller, Dataset, DatasetWriter, FrameShape, collect_supervised,
+    };
+    let t = fixture("short_curves");
+    let mut r = Renderer::new(
+        &t,
+        &CameraConfig::default(),
+        &SceneConfig::default(),
+        Backend::Auto,
+    )
+    .unwrap();
+    let dir = std::env::temp_dir().join(format!("lanekeep-collect-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut w = DatasetWriter::create(
+        &dir,
+        FrameShape {
+            width: 200,
+            height: 66,
+            channels: 3,
+        },
+    )
+    .unwrap();
+    let plan = CollectPlan {
+        track_name: "short_curves".into(),
+        iteration: 2,
+        run: 1,
+        budget: 1000,
+    };
+    let cfg = SimConfig::default();
+    let (run, added) = collect_supervised(
+        &t,
+        &cfg,
+        3,
+        &mut r,
+        &mut Constant(0.15),
+        &SafetyConfig::default(),
+        &plan,
+        &mut w,
+    )
+    .unwrap();
+    let ds = Dataset::open(&dir).unwrap();
+    assert_eq!(ds.len() as u64, added);
+    assert_eq!(
+        run.expert_decisions, added,
+        "every expert-controlled decision is kept"
+    );
+    let triggers = ds
+        .samples()
+        .iter()
+        .filter(|s| s.driver == Controller::Policy)
+        .count();
+    assert_eq!(triggers as u32, run.takeovers);
+    for s in ds.samples() {
+        assert_eq!(
+            (s.track.as_str(), s.iteration, s.run),
+            ("short_curves", 2, 1)
+        );
+        // Labels are the expert's corrections, not the policy's constant command.
+        assert!((s.steering - 0.15).abs() > 1e-9);
+    }
+    // With a budget the run stops early.
+    let dir2 = dir.join("small");
+    let mut w2 = DatasetWriter::create(
+        &dir2,
+        FrameShape {
+            width: 200,
+            height: 66,
+            channels: 3,
+        },
+    )
+    .unwrap();
+    let small = CollectPlan { budget: 5, ..plan };
+    let (_, n) = collect_supervised(
+        &t,
+        &cfg,
+        3,
+        &mut r,
+        &mut Constant(0.15),
+        &SafetyConfig::default(),
+        &small,
+        &mut w2,
+    )
+    .unwrap();
+    assert_eq!(n, 5);
+    let _ = std::fs::remove_dir_all(&dir);
+}
