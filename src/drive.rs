@@ -7,7 +7,9 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use lanekeep_imitation::{PolicyDriver, camera_pose, drive_with_camera};
+use lanekeep_imitation::{
+    PolicyDriver, SafetyConfig, camera_pose, drive_supervised, drive_with_camera,
+};
 use lanekeep_policy::{PilotNet, load_checkpoint};
 use lanekeep_render::{CameraConfig, Renderer, SceneConfig};
 use lanekeep_report::{MapOptions, MapPath, write_atomic, write_map};
@@ -52,6 +54,11 @@ pub struct DriveArgs {
     /// Graphics backend for --frames.
     #[arg(long, value_enum, default_value_t = crate::render_cmd::BackendArg::Auto)]
     pub backend: crate::render_cmd::BackendArg,
+    /// With `--driver policy`: the expert takes over when the policy drifts (the safety
+    /// rule of the imitation loop) and hands back; runs.json then counts the takeovers
+    /// needed to get through each track (the thesis's proposed metric).
+    #[arg(long)]
+    pub supervised: bool,
     /// Checkpoint for `--driver policy` (path without extension, as `lanekeep train --out`).
     #[arg(long)]
     pub model: Option<PathBuf>,
@@ -78,6 +85,9 @@ struct RunRow<'a> {
     duration_s: f64,
     max_abs_lateral_m: f64,
     mean_abs_lateral_m: f64,
+    /// With --supervised: expert takeovers needed to get through (the thesis's proposed metric).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    takeovers: Option<u32>,
 }
 
 #[derive(Debug, Serialize)]
@@ -120,6 +130,9 @@ pub fn run(args: &DriveArgs) -> Result<()> {
         }
         (DriverKind::Expert, _) => None,
     };
+    if args.supervised && args.driver != DriverKind::Policy {
+        anyhow::bail!("--supervised needs --driver policy (the expert supervises the policy)");
+    }
     let tracks = load_tracks(&args.tracks)?;
     let cfg = load_sim_config(args.sim_config.as_deref())?;
     ensure_dir(&args.out)?;
@@ -160,7 +173,7 @@ pub fn run(args: &DriveArgs) -> Result<()> {
         .num_threads(args.jobs)
         .build()
         .context("cannot start worker threads")?;
-    let records: Vec<RunRecord> = pool.install(|| {
+    let results: Vec<(RunRecord, Option<u32>)> = pool.install(|| {
         jobs.par_iter()
             .map_init(
                 || None,
@@ -170,7 +183,7 @@ pub fn run(args: &DriveArgs) -> Result<()> {
                     let run_seed = seed::run_seed(args.seed, &nt.stem, r);
                     // The policy sees only the camera; the expert needs it only for --frames.
                     let rec = if args.frames.is_none() && net.is_none() {
-                        run_episode(&nt.track, &cfg, &mut *d, run_seed)?
+                        (run_episode(&nt.track, &cfg, &mut *d, run_seed)?, None)
                     } else {
                         drive_with_camera_saving(args, renderer, nt, r, &cfg, &mut *d, run_seed)?
                     };
@@ -181,11 +194,13 @@ pub fn run(args: &DriveArgs) -> Result<()> {
             .collect::<Result<Vec<_>>>()
     })?;
     bar.finish_and_clear();
+    let (records, takeovers): (Vec<RunRecord>, Vec<Option<u32>>) = results.into_iter().unzip();
 
     let rows: Vec<RunRow> = jobs
         .iter()
         .zip(&records)
-        .map(|(&(t, r), rec)| RunRow {
+        .zip(&takeovers)
+        .map(|((&(t, r), rec), &takeovers)| RunRow {
             track: &tracks[t].stem,
             run: r,
             seed: rec.seed,
@@ -201,6 +216,7 @@ pub fn run(args: &DriveArgs) -> Result<()> {
             duration_s: rec.duration_s,
             max_abs_lateral_m: rec.max_abs_lateral_m,
             mean_abs_lateral_m: rec.mean_abs_lateral_m,
+            takeovers,
         })
         .collect();
     write_json(&args.out.join("runs.json"), &rows)?;
@@ -255,7 +271,7 @@ fn drive_with_camera_saving(
     cfg: &SimConfig,
     driver: &mut dyn Driver,
     run_seed: u64,
-) -> Result<RunRecord> {
+) -> Result<(RunRecord, Option<u32>)> {
     let cam = CameraConfig::default();
     // One renderer per worker thread, its scene swapped when the track changes.
     let r = match renderer {
@@ -281,27 +297,48 @@ fn drive_with_camera_saving(
         ensure_dir(out)?;
     }
     let mut full = Vec::new();
-    driver.reset();
-    let rec = drive_with_camera(&nt.track, cfg, run_seed, r, |obs, input| {
-        let k = obs.decision;
-        let Some(out) = &out else {
-            return Ok(Some(driver.steer(obs)));
+    let mut save = |obs: &lanekeep_sim::Observation<'_>,
+                    input: &lanekeep_render::Image|
+     -> Result<(), lanekeep_imitation::ImitationError> {
+        let (Some(out), k) = (&out, obs.decision) else {
+            return Ok(());
         };
-        let png = input.to_png()?;
-        write_atomic(&out.join(format!("input-{k:05}.png")), &png)
+        write_atomic(&out.join(format!("input-{k:05}.png")), &input.to_png()?)
             .map_err(|e| lanekeep_imitation::ImitationError::Config(e.to_string()))?;
         if args.full_frames_every > 0 && k % args.full_frames_every == 0 {
             full.push((k, camera_pose(&cam, &obs.body)));
         }
-        Ok(Some(driver.steer(obs)))
-    })?;
+        Ok(())
+    };
+    let (rec, takeovers) = if args.supervised {
+        let run = drive_supervised(
+            &nt.track,
+            cfg,
+            run_seed,
+            r,
+            driver,
+            &SafetyConfig::default(),
+            |obs, input, _| {
+                save(obs, input)?;
+                Ok(true)
+            },
+        )?;
+        (run.record, Some(run.takeovers))
+    } else {
+        driver.reset();
+        let rec = drive_with_camera(&nt.track, cfg, run_seed, r, |obs, input| {
+            save(obs, input)?;
+            Ok(Some(driver.steer(obs)))
+        })?;
+        (rec, None)
+    };
     if let Some(out) = &out {
         for (k, pose) in full {
             let frame = r.render_frame(&pose)?;
             write_atomic(&out.join(format!("frame-{k:05}.png")), &frame.to_png()?)?;
         }
     }
-    Ok(rec)
+    Ok((rec, takeovers))
 }
 
 fn trajectory_csv(rec: &RunRecord) -> String {
