@@ -54,6 +54,10 @@ pub struct DriveArgs {
     /// Graphics backend for --frames.
     #[arg(long, value_enum, default_value_t = crate::render_cmd::BackendArg::Auto)]
     pub backend: crate::render_cmd::BackendArg,
+    /// Camera config for the policy and --frames (TOML: height_m, forward_m, pitch_deg, fov_y_deg, width, height,
+    /// supersample, ...); the defaults otherwise.
+    #[arg(long)]
+    pub camera: Option<PathBuf>,
     /// With `--driver policy`: the expert takes over when the policy drifts (the safety
     /// rule of the imitation loop) and hands back; runs.json then counts the takeovers
     /// needed to get through each track (the thesis's proposed metric).
@@ -103,6 +107,7 @@ struct Resolved<'a> {
     /// round a few pixels differently, and a policy's runs follow its frames.
     backend: Option<String>,
     sim: &'a SimConfig,
+    camera: &'a CameraConfig,
 }
 
 fn make_driver<'a>(args: &DriveArgs, net: Option<&'a PilotNet>) -> Box<dyn Driver + Send + 'a> {
@@ -135,6 +140,14 @@ pub fn run(args: &DriveArgs) -> Result<()> {
     }
     let tracks = load_tracks(&args.tracks)?;
     let cfg = load_sim_config(args.sim_config.as_deref())?;
+    let cam = crate::output::load_camera_config(args.camera.as_deref())?;
+    if net.is_some() && (cam.input_width, cam.input_height) != (200, 66) {
+        anyhow::bail!(
+            "the policy takes 200x66 inputs; the camera config gives {}x{}",
+            cam.input_width,
+            cam.input_height
+        );
+    }
     ensure_dir(&args.out)?;
     let traj_dir = args.out.join("trajectories");
     ensure_dir(&traj_dir)?;
@@ -155,6 +168,7 @@ pub fn run(args: &DriveArgs) -> Result<()> {
             backend: (net.is_some() || args.frames.is_some())
                 .then(|| format!("{:?}", args.backend).to_lowercase()),
             sim: &cfg,
+            camera: &cam,
         },
     )?;
 
@@ -185,7 +199,15 @@ pub fn run(args: &DriveArgs) -> Result<()> {
                     let rec = if args.frames.is_none() && net.is_none() {
                         (run_episode(&nt.track, &cfg, &mut *d, run_seed)?, None)
                     } else {
-                        drive_with_camera_saving(args, renderer, nt, r, &cfg, &mut *d, run_seed)?
+                        drive_with_camera_saving(
+                            args,
+                            renderer,
+                            nt,
+                            r,
+                            (&cfg, &cam),
+                            &mut *d,
+                            run_seed,
+                        )?
                     };
                     bar.inc(1);
                     Ok(rec)
@@ -268,11 +290,10 @@ fn drive_with_camera_saving(
     renderer: &mut Option<Renderer>,
     nt: &NamedTrack,
     run: u32,
-    cfg: &SimConfig,
+    (cfg, cam): (&SimConfig, &CameraConfig),
     driver: &mut dyn Driver,
     run_seed: u64,
 ) -> Result<(RunRecord, Option<u32>)> {
-    let cam = CameraConfig::default();
     // One renderer per worker thread, its scene swapped when the track changes.
     let r = match renderer {
         Some(r) => {
@@ -282,13 +303,8 @@ fn drive_with_camera_saving(
             r
         }
         None => renderer.insert(
-            Renderer::new(
-                &nt.track,
-                &cam,
-                &SceneConfig::default(),
-                args.backend.into(),
-            )
-            .context("cannot start the renderer")?,
+            Renderer::new(&nt.track, cam, &SceneConfig::default(), args.backend.into())
+                .context("cannot start the renderer")?,
         ),
     };
     let dir = args.frames.as_deref();
@@ -306,7 +322,7 @@ fn drive_with_camera_saving(
         write_atomic(&out.join(format!("input-{k:05}.png")), &input.to_png()?)
             .map_err(|e| lanekeep_imitation::ImitationError::Config(e.to_string()))?;
         if args.full_frames_every > 0 && k % args.full_frames_every == 0 {
-            full.push((k, camera_pose(&cam, &obs.body)));
+            full.push((k, camera_pose(cam, &obs.body)));
         }
         Ok(())
     };

@@ -54,6 +54,25 @@ pub fn load_sim_config(path: Option<&Path>) -> Result<SimConfig> {
     Ok(cfg)
 }
 
+/// Reads a camera config (TOML fields of `lanekeep_render::CameraConfig`; absent keys take
+/// defaults) or the defaults.
+pub fn load_camera_config(path: Option<&Path>) -> Result<lanekeep_render::CameraConfig> {
+    let cam = match path {
+        None => lanekeep_render::CameraConfig::default(),
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("{}: cannot read camera config", p.display()))?;
+            toml::from_str(&text)
+                .map_err(|e| anyhow::anyhow!("{}: {}", p.display(), e.to_string().trim_end()))?
+        }
+    };
+    cam.validate().map_err(|e| match path {
+        Some(p) => anyhow::anyhow!("{}: {e}", p.display()),
+        None => anyhow::anyhow!("{e}"),
+    })?;
+    Ok(cam)
+}
+
 /// Writes pretty JSON atomically.
 pub fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
     let mut text = serde_json::to_string_pretty(value)?;

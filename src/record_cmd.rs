@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use lanekeep_imitation::{Dataset, DatasetWriter, FrameShape, RecordPlan, record_expert};
-use lanekeep_render::{CameraConfig, Image, Renderer, SceneConfig};
+use lanekeep_render::{Image, Renderer, SceneConfig};
 use lanekeep_report::write_atomic;
 
 use crate::DriverKind;
@@ -40,6 +40,10 @@ pub struct RecordArgs {
     /// Graphics backend.
     #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
     pub backend: BackendArg,
+    /// Camera config (TOML: height_m, forward_m, pitch_deg, fov_y_deg, width, height,
+    /// supersample, ...); the defaults otherwise.
+    #[arg(long)]
+    pub camera: Option<PathBuf>,
 }
 
 /// `lanekeep record`.
@@ -52,7 +56,7 @@ pub fn record(args: &RecordArgs) -> Result<()> {
     let tracks = load_tracks(std::slice::from_ref(&args.track))?;
     let nt = &tracks[0];
     let cfg = load_sim_config(args.sim_config.as_deref())?;
-    let cam = CameraConfig::default();
+    let cam = crate::output::load_camera_config(args.camera.as_deref())?;
     let mut renderer = Renderer::new(
         &nt.track,
         &cam,

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use lanekeep_render::{Backend, CameraConfig, CameraPose, Renderer, SceneConfig, preprocess};
+use lanekeep_render::{Backend, CameraPose, Renderer, SceneConfig, preprocess};
 use lanekeep_report::write_atomic;
 use lanekeep_track::Track;
 
@@ -49,6 +49,10 @@ pub struct RenderArgs {
     /// Graphics backend.
     #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
     pub backend: BackendArg,
+    /// Camera config (TOML: height_m, forward_m, pitch_deg, fov_y_deg, width, height,
+    /// supersample, ...); the defaults otherwise.
+    #[arg(long)]
+    pub camera: Option<PathBuf>,
     /// Output folder: frame.png (800x600), input.png (200x66, direct), input-from-frame.png
     /// (200x66, cropped and resized from the frame).
     #[arg(long, short)]
@@ -68,7 +72,7 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     if !args.offset.is_finite() || !args.heading.is_finite() {
         anyhow::bail!("--offset and --heading must be finite numbers");
     }
-    let cam = CameraConfig::default();
+    let cam = crate::output::load_camera_config(args.camera.as_deref())?;
     let mut r = Renderer::new(&track, &cam, &SceneConfig::default(), args.backend.into())
         .context("cannot start the renderer")?;
     let (x, y) = track.offset_point(args.at, track.right_lane_offset() + args.offset);

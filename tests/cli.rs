@@ -454,3 +454,51 @@ fn train_a_policy_on_a_recorded_dataset() {
     assert!(!dir.join("m2.json").exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_camera_config_changes_the_view_and_bad_ones_are_refused() {
+    let dir = tmp("camera");
+    let cam = dir.join("cam.toml");
+    std::fs::write(&cam, "pitch_deg = 12.0\nheight_m = 1.2\n").unwrap();
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    ok(&[
+        "render",
+        "--track",
+        "tracks/test.toml",
+        "--at",
+        "100",
+        "--out",
+        a.to_str().unwrap(),
+    ]);
+    ok(&[
+        "render",
+        "--track",
+        "tracks/test.toml",
+        "--at",
+        "100",
+        "--camera",
+        cam.to_str().unwrap(),
+        "--out",
+        b.to_str().unwrap(),
+    ]);
+    assert_ne!(
+        std::fs::read(a.join("input.png")).unwrap(),
+        std::fs::read(b.join("input.png")).unwrap()
+    );
+    std::fs::write(&cam, "pich = 3\n").unwrap();
+    let bad = lanekeep(&[
+        "render",
+        "--track",
+        "tracks/test.toml",
+        "--at",
+        "100",
+        "--camera",
+        cam.to_str().unwrap(),
+        "--out",
+        b.to_str().unwrap(),
+    ]);
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(err.contains("cam.toml") && err.contains("pich"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
