@@ -8,12 +8,15 @@
 //! - [`record`]: the expert's demonstrations (the thesis's initial 901 frames).
 //! - [`safety`]: who drives: the rule by which the expert takes over from the policy and
 //!   hands back (lane offset, heading error, SafeDAgger's disagreement for k frames).
+//! - [`phase2`]: training-track stretches that resemble a test-track failure, and seeded
+//!   steering perturbations that provoke the expert's interventions there.
 //! - [`supervise`]: the policy at the wheel under that rule, with a camera, counting
 //!   takeovers.
 
 pub mod camera_loop;
 pub mod dataset;
 pub mod error;
+pub mod phase2;
 pub mod record;
 pub mod safety;
 pub mod supervise;
@@ -21,6 +24,7 @@ pub mod supervise;
 pub use camera_loop::{camera_pose, drive_with_camera};
 pub use dataset::{Controller, Dataset, DatasetWriter, FrameShape, Manifest, SampleMeta};
 pub use error::{ImitationError, Result};
+pub use phase2::{Perturbed, Stretch, curvature_near, similar_stretches};
 pub use record::{RecordPlan, RecordSummary, record_expert};
 pub use safety::{InControl, SafetyConfig, SafetyRule, Trigger, Verdict};
 pub use supervise::{

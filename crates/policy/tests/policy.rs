@@ -324,6 +324,7 @@ fn a_huge_lambda_keeps_the_parameters_at_the_anchor() {
     };
     let free = deviation(None);
     let held = deviation(Some(&Ewc::new(1e9, EwcMode::PerTask).unwrap()));
+    eprintln!("max deviation from the start: free {free}, lambda 1e9 {held}");
     // Adam moves each parameter by about lr per step; the anchor pulls it straight back.
     assert!(
         free > 5e-3,
