@@ -22,10 +22,23 @@ pub fn drive_with_camera(
     cfg: &SimConfig,
     seed: u64,
     renderer: &mut Renderer,
+    decide: impl FnMut(&Observation<'_>, &Image) -> Result<Option<f64>>,
+) -> Result<RunRecord> {
+    drive_with_camera_from(track, cfg, seed, 0.0, renderer, decide)
+}
+
+/// [`drive_with_camera`] starting at arc length `start_s` (phase-two collection starts
+/// shortly before a chosen curve).
+pub fn drive_with_camera_from(
+    track: &Track,
+    cfg: &SimConfig,
+    seed: u64,
+    start_s: f64,
+    renderer: &mut Renderer,
     mut decide: impl FnMut(&Observation<'_>, &Image) -> Result<Option<f64>>,
 ) -> Result<RunRecord> {
     let cam = *renderer.camera();
-    let mut sim = Simulation::new(track, cfg, seed)?;
+    let mut sim = Simulation::new_at(track, cfg, seed, start_s)?;
     loop {
         let pose = camera_pose(&cam, &sim.observe(None).body);
         let input = renderer.render_input(&pose)?;

@@ -21,7 +21,7 @@ pub mod record;
 pub mod safety;
 pub mod supervise;
 
-pub use camera_loop::{camera_pose, drive_with_camera};
+pub use camera_loop::{camera_pose, drive_with_camera, drive_with_camera_from};
 pub use dataset::{Controller, Dataset, DatasetWriter, FrameShape, Manifest, SampleMeta};
 pub use error::{ImitationError, Result};
 pub use phase2::{Perturbed, Stretch, curvature_near, similar_stretches};

@@ -136,7 +136,19 @@ impl<'t> Simulation<'t> {
     /// Places the car in the right lane at the route start, perturbed by the `start`
     /// stream of `seed`.
     pub fn new(track: &'t Track, cfg: &SimConfig, seed: u64) -> Result<Self> {
+        Self::new_at(track, cfg, seed, 0.0)
+    }
+
+    /// Like [`Simulation::new`] but starting at arc length `start_s` (clamped to the
+    /// route), e.g. just before a curve chosen for collection. The odometer starts at 0
+    /// and the time limit covers the rest of the route.
+    pub fn new_at(track: &'t Track, cfg: &SimConfig, seed: u64, start_s: f64) -> Result<Self> {
         cfg.validate()?;
+        let start_s = if start_s.is_finite() {
+            start_s.clamp(0.0, (track.length() - 1.0).max(0.0))
+        } else {
+            0.0
+        };
         let mut start_rng = seed::stream(seed, "start");
         let n = &cfg.noise;
         let dl = clamped_normal(&mut start_rng, n.start_lateral_sd_m, n.start_lateral_max_m);
@@ -146,8 +158,8 @@ impl<'t> Simulation<'t> {
             n.start_heading_max_deg,
         )
         .to_radians();
-        let c = track.point_at(0.0);
-        let (x, y) = track.offset_point(0.0, track.right_lane_offset() + dl);
+        let c = track.point_at(start_s);
+        let (x, y) = track.offset_point(start_s, track.right_lane_offset() + dl);
         let start = Pose2 {
             x,
             y,
@@ -159,7 +171,7 @@ impl<'t> Simulation<'t> {
         let frenet = projector.project(track, start.x, start.y, start.yaw);
         let steering_noise =
             (n.steering_sd > 0.0).then(|| Normal::new(0.0, n.steering_sd).expect("validated sd"));
-        let timeout_s = cfg.timeout_factor * track.length() / cfg.speed_mps() + 10.0;
+        let timeout_s = cfg.timeout_factor * (track.length() - start_s) / cfg.speed_mps() + 10.0;
         let mut sim = Self {
             track,
             cfg: *cfg,

@@ -280,3 +280,34 @@ fn expert_finishes_the_thesis_tracks_in_every_run() {
         }
     }
 }
+
+#[test]
+fn an_episode_can_start_part_way_along_the_route() {
+    let t = fixture("short_curves");
+    let cfg = SimConfig::default();
+    let mut sim = lanekeep_sim::Simulation::new_at(&t, &cfg, 5, 120.0).unwrap();
+    let f0 = sim.frenet();
+    assert!(
+        (f0.s - 120.0).abs() < 0.5 && f0.lateral_offset.abs() < 0.31,
+        "{f0:?}"
+    );
+    let mut e = PurePursuit::default();
+    while sim.step_decision(e.command(&sim.observe(None))).is_none() {}
+    let r = sim.into_record();
+    assert!(r.finished);
+    assert!(
+        (r.distance_m - (t.length() - 120.0)).abs() < 2.0,
+        "{}",
+        r.distance_m
+    );
+    // Starting at 0 is exactly `new`.
+    let a = lanekeep_sim::Simulation::new_at(&t, &cfg, 5, 0.0)
+        .unwrap()
+        .observe(None)
+        .pose;
+    let b = lanekeep_sim::Simulation::new(&t, &cfg, 5)
+        .unwrap()
+        .observe(None)
+        .pose;
+    assert_eq!(a, b);
+}
