@@ -384,11 +384,17 @@ fn trajectory_csv(rec: &RunRecord) -> String {
 
 /// The thesis's table 3.1 layout: one row per run, distance driven and finished per track.
 fn table_markdown(tracks: &[NamedTrack], runs: u32, rows: &[RunRow]) -> String {
+    // Supervised runs add the takeovers each needed (the thesis's proposed metric).
+    let supervised = rows.iter().any(|r| r.takeovers.is_some());
     let mut s = String::from("| Run |");
     let mut sep = String::from("|---|");
     for t in tracks {
         let _ = write!(s, " {} distance driven (m) | {} finished |", t.stem, t.stem);
         sep.push_str("---:|:---:|");
+        if supervised {
+            let _ = write!(s, " {} takeovers |", t.stem);
+            sep.push_str("---:|");
+        }
     }
     s.push('\n');
     s.push_str(&sep);
@@ -404,7 +410,11 @@ fn table_markdown(tracks: &[NamedTrack], runs: u32, rows: &[RunRow]) -> String {
                         format!("no ({})", row.end.as_str())
                     };
                     let _ = write!(s, " {:.1} | {fin} |", row.distance_m);
+                    if let Some(k) = row.takeovers {
+                        let _ = write!(s, " {k} |");
+                    }
                 }
+                None if supervised => s.push_str(" - | - | - |"),
                 None => s.push_str(" - | - |"),
             }
         }
