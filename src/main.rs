@@ -44,7 +44,7 @@ enum Command {
     /// Inspect, verify and export datasets.
     #[command(subcommand)]
     Dataset(record_cmd::DatasetCommand),
-    /// Measure simulator speed (physics steps per second, real-time factor of expert runs).
+    /// Measure speed: the simulator (sim), the camera (render) and the learner (policy).
     #[command(subcommand)]
     Bench(BenchCommand),
 }
