@@ -1,0 +1,224 @@
+//! The on-disk dataset: camera frames, steering labels and per-sample provenance.
+//!
+//! A dataset is a folder:
+//!
+//! | file | content |
+//! |---|---|
+//! | `manifest.json` | format name and version, frame size, sample count, and for every other file its size and CRC-32; the only file that says what the dataset holds |
+//! | `labels.csv` | one row per sample: `index,chunk,steering,iteration,track,run,decision,s_m,lateral_m,heading_error_rad,driver,safe,seed` |
+//! | `frames-NNNNN.bin` | raw frames, one after another, each `height * width * 3` bytes of RGB, rows top first |
+//!
+//! Appending streams: a writer adds a new frames chunk and appends rows to `labels.csv`,
+//! then commits by rewriting `manifest.json` atomically. Nothing already written is read
+//! back or rewritten. A crash before the commit leaves the previous dataset intact (the
+//! next writer truncates the uncommitted tail). A reader checks every size and checksum
+//! against the manifest and refuses a truncated or corrupt dataset with an error naming
+//! the file, so a dataset is never silently read short.
+//!
+//! Everything opens without this program: the labels are plain CSV and a frame `i` of a
+//! chunk is the bytes at `i * frame_bytes`.
+
+use std::fs::File;
+use std::io::{BufReader, Read, Write};
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ImitationError, Result};
+
+/// The format name in every manifest.
+pub const FORMAT: &str = "lanekeep-dataset";
+/// The format version this code writes and reads.
+pub const VERSION: u32 = 1;
+/// Most frames in one chunk file.
+pub const MAX_CHUNK_SAMPLES: u64 = 4096;
+pub(crate) const LABELS: &str = "labels.csv";
+pub(crate) const MANIFEST: &str = "manifest.json";
+pub(crate) const HEADER: &str = "index,chunk,steering,iteration,track,run,decision,s_m,lateral_m,heading_error_rad,driver,safe,seed\n";
+
+/// Who was in control when a sample was recorded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Controller {
+    /// The scripted expert.
+    Expert,
+    /// The learned policy.
+    Policy,
+}
+
+impl Controller {
+    fn as_str(self) -> &'static str {
+        match self {
+            Controller::Expert => "expert",
+            Controller::Policy => "policy",
+        }
+    }
+}
+
+/// Provenance and label of one sample.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SampleMeta {
+    /// The expert's steering command for this frame: the imitation label, [-1, 1].
+    pub steering: f64,
+    /// Imitation iteration that collected it (0: initial data).
+    pub iteration: u32,
+    /// Track (file stem).
+    pub track: String,
+    /// Run number on that track within the iteration, from 1.
+    pub run: u32,
+    /// Decision index within the run.
+    pub decision: u64,
+    /// Arc length of the car, metres.
+    pub s_m: f64,
+    /// Offset from the right-lane centre, metres.
+    pub lateral_m: f64,
+    /// Heading error, radians.
+    pub heading_error_rad: f64,
+    /// Who was driving.
+    pub driver: Controller,
+    /// Whether the policy's command was within the safety margin of the expert's.
+    pub safe: bool,
+    /// Seed of the run.
+    pub seed: u64,
+}
+
+/// Size of a frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FrameShape {
+    /// Pixels.
+    pub width: u32,
+    /// Pixels.
+    pub height: u32,
+    /// Always 3 (RGB).
+    pub channels: u32,
+}
+
+impl FrameShape {
+    /// Bytes per frame.
+    pub fn bytes(&self) -> usize {
+        (self.width * self.height * self.channels) as usize
+    }
+}
+
+/// A file listed in the manifest.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FileEntry {
+    /// File name inside the dataset folder.
+    pub file: String,
+    /// Samples it holds.
+    pub samples: u64,
+    /// Size in bytes.
+    pub bytes: u64,
+    /// CRC-32 (IEEE) of its bytes, as 8 hex digits.
+    pub crc32: String,
+}
+
+/// `manifest.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Manifest {
+    /// Always [`FORMAT`].
+    pub format: String,
+    /// Format version.
+    pub version: u32,
+    /// Frame size.
+    pub frame: FrameShape,
+    /// Total samples.
+    pub samples: u64,
+    /// Frames chunks in order.
+    pub chunks: Vec<FileEntry>,
+    /// The labels file.
+    pub labels: FileEntry,
+}
+
+pub(crate) fn io_err(path: &Path, source: std::io::Error) -> ImitationError {
+    ImitationError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+pub(crate) fn bad(path: &Path, reason: impl Into<String>) -> ImitationError {
+    ImitationError::Dataset {
+        path: path.to_path_buf(),
+        reason: reason.into(),
+    }
+}
+
+pub(crate) fn hex(crc: u32) -> String {
+    format!("{crc:08x}")
+}
+
+/// CRC-32 and length of a file's first `limit` bytes, streamed.
+pub(crate) fn crc_of(path: &Path, limit: u64) -> Result<(u32, u64)> {
+    let f = File::open(path).map_err(|e| io_err(path, e))?;
+    let mut r = BufReader::with_capacity(1 << 20, f.take(limit));
+    let mut h = crc32fast::Hasher::new();
+    let mut n = 0u64;
+    let mut buf = vec![0u8; 1 << 20];
+    loop {
+        let k = r.read(&mut buf).map_err(|e| io_err(path, e))?;
+        if k == 0 {
+            break;
+        }
+        h.update(&buf[..k]);
+        n += k as u64;
+    }
+    Ok((h.finalize(), n))
+}
+
+pub(crate) fn write_manifest(dir: &Path, m: &Manifest) -> Result<()> {
+    let path = dir.join(MANIFEST);
+    let tmp = dir.join(format!(".{MANIFEST}.{}.tmp", std::process::id()));
+    let mut text = serde_json::to_string_pretty(m).expect("manifest serialises");
+    text.push('\n');
+    let res = (|| {
+        let mut f = File::create(&tmp)?;
+        f.write_all(text.as_bytes())?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, &path)
+    })();
+    res.map_err(|e| io_err(&path, e))
+}
+
+pub(crate) fn read_manifest(dir: &Path) -> Result<Manifest> {
+    let path = dir.join(MANIFEST);
+    let text = std::fs::read_to_string(&path).map_err(|e| io_err(&path, e))?;
+    let m: Manifest = serde_json::from_str(&text)
+        .map_err(|e| bad(&path, format!("not a dataset manifest: {e}")))?;
+    if m.format != FORMAT {
+        return Err(bad(
+            &path,
+            format!("format is \"{}\", expected \"{FORMAT}\"", m.format),
+        ));
+    }
+    if m.version != VERSION {
+        return Err(bad(
+            &path,
+            format!(
+                "version {} is not supported (this build reads {VERSION})",
+                m.version
+            ),
+        ));
+    }
+    if m.frame.channels != 3 || m.frame.width == 0 || m.frame.height == 0 {
+        return Err(bad(&path, "frame must be RGB with a positive size"));
+    }
+    let chunk_total: u64 = m.chunks.iter().map(|c| c.samples).sum();
+    if chunk_total != m.samples || m.labels.samples != m.samples {
+        return Err(bad(
+            &path,
+            format!(
+                "inconsistent counts: samples {}, in chunks {chunk_total}, in labels {}",
+                m.samples, m.labels.samples
+            ),
+        ));
+    }
+    Ok(m)
+}
+
+mod reader;
+mod writer;
+
+pub use reader::Dataset;
+pub use writer::DatasetWriter;
