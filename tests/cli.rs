@@ -175,6 +175,18 @@ fn track_map_writes_an_image_of_the_right_shape() {
     let _ = std::fs::remove_dir_all(&out);
 }
 
+fn drive_with_sim_config(cfg: &Path, out: &Path) -> Output {
+    lanekeep(&[
+        "drive",
+        "--track",
+        "tests/fixtures/short_straight.toml",
+        "--sim-config",
+        cfg.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
+
 #[test]
 fn bad_input_fails_with_a_message_naming_the_file() {
     let dir = tmp("bad");
@@ -200,15 +212,7 @@ fn bad_input_fails_with_a_message_naming_the_file() {
 
     let cfg = dir.join("sim.toml");
     std::fs::write(&cfg, "decision_hz = 7\n").unwrap();
-    let out = lanekeep(&[
-        "drive",
-        "--track",
-        "tests/fixtures/short_straight.toml",
-        "--sim-config",
-        cfg.to_str().unwrap(),
-        "--out",
-        dir.join("o").to_str().unwrap(),
-    ]);
+    let out = drive_with_sim_config(&cfg, &dir.join("o"));
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
@@ -216,15 +220,7 @@ fn bad_input_fails_with_a_message_naming_the_file() {
         "{err}"
     );
     std::fs::write(&cfg, "speed_kmh = 20.0\ncolour = 1\n").unwrap();
-    let out = lanekeep(&[
-        "drive",
-        "--track",
-        "tests/fixtures/short_straight.toml",
-        "--sim-config",
-        cfg.to_str().unwrap(),
-        "--out",
-        dir.join("o").to_str().unwrap(),
-    ]);
+    let out = drive_with_sim_config(&cfg, &dir.join("o"));
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("colour"));
     let _ = std::fs::remove_dir_all(&dir);

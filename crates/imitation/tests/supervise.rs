@@ -16,16 +16,20 @@ fn fixture(name: &str) -> Track {
     .unwrap()
 }
 
-#[test]
-fn the_expert_rescues_a_bad_policy_and_the_takeovers_are_counted() {
-    let t = fixture("short_curves");
-    let mut r = Renderer::new(
-        &t,
+fn renderer(t: &Track) -> Renderer {
+    Renderer::new(
+        t,
         &CameraConfig::default(),
         &SceneConfig::default(),
         Backend::Auto,
     )
-    .unwrap();
+    .unwrap()
+}
+
+#[test]
+fn the_expert_rescues_a_bad_policy_and_the_takeovers_are_counted() {
+    let t = fixture("short_curves");
+    let mut r = renderer(&t);
     let cfg = SimConfig::default();
     // Alone, a policy that always steers left ends in the oncoming lane...
     let alone = lanekeep_sim::run_episode(&t, &cfg, &mut Constant(0.15), 3).unwrap();
@@ -63,13 +67,7 @@ fn the_expert_rescues_a_bad_policy_and_the_takeovers_are_counted() {
 #[test]
 fn a_pilotnet_drives_from_camera_frames() {
     let t = fixture("short_straight");
-    let mut r = Renderer::new(
-        &t,
-        &CameraConfig::default(),
-        &SceneConfig::default(),
-        Backend::Auto,
-    )
-    .unwrap();
+    let mut r = renderer(&t);
     let net = PilotNet::new(Architecture::default(), 1, &Device::Cpu).unwrap();
     let mut seen = Vec::new();
     let run = drive_supervised(
@@ -100,13 +98,7 @@ fn collection_keeps_expert_frames_and_takeover_triggers() {
         CollectPlan, Controller, Dataset, DatasetWriter, FrameShape, collect_supervised,
     };
     let t = fixture("short_curves");
-    let mut r = Renderer::new(
-        &t,
-        &CameraConfig::default(),
-        &SceneConfig::default(),
-        Backend::Auto,
-    )
-    .unwrap();
+    let mut r = renderer(&t);
     let dir = std::env::temp_dir().join(format!("lanekeep-collect-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let mut w = DatasetWriter::create(
