@@ -14,8 +14,10 @@ use crate::scene::{SKY, Scene, SceneConfig, Vertex, build_scene, sun_direction};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Backend {
-    /// The best adapter found: a real GPU (Vulkan before GL), else a software rasterizer
-    /// (GL llvmpipe before Vulkan lavapipe, which is slower here).
+    /// Vulkan if it has an adapter (a GPU, else Mesa's lavapipe), otherwise GL (a GPU, else
+    /// llvmpipe). The two are never opened together: with both backends in one process,
+    /// Mesa's software drivers corrupted the heap in about 1 run in 50 (glibc aborted with
+    /// "double free or corruption"; 0 in 150 runs with either alone).
     #[default]
     Auto,
     /// Vulkan only.
@@ -27,8 +29,7 @@ pub enum Backend {
 impl Backend {
     fn flags(self) -> wgpu::Backends {
         match self {
-            Backend::Auto => wgpu::Backends::VULKAN | wgpu::Backends::GL,
-            Backend::Vulkan => wgpu::Backends::VULKAN,
+            Backend::Auto | Backend::Vulkan => wgpu::Backends::VULKAN,
             Backend::Gl => wgpu::Backends::GL,
         }
     }
@@ -119,34 +120,54 @@ const INSTALL_HINT: &str = "no graphics adapter found. On a machine without a GP
      rasterizers: `apt-get install mesa-vulkan-drivers libvulkan1` (Vulkan lavapipe) or \
      `apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri` (GL llvmpipe)";
 
-/// Ranks adapters: real GPUs first (Vulkan before GL), then software rasterizers (GL's
-/// llvmpipe before Vulkan's lavapipe: measured 10-20 % faster here for these scenes).
-fn pick_adapter(instance: &wgpu::Instance, backend: Backend) -> Result<wgpu::Adapter> {
-    let adapters = pollster::block_on(instance.enumerate_adapters(backend.flags()));
+/// Opens an instance for `backend` and picks its best adapter: for [`Backend::Auto`] Vulkan
+/// first and GL only when Vulkan has no adapter at all.
+fn open_adapter(backend: Backend) -> Result<(wgpu::Instance, wgpu::Adapter)> {
+    let open = |flags: wgpu::Backends| {
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+        desc.backends = flags;
+        let instance = wgpu::Instance::new(desc);
+        let adapter = pick_adapter(&instance, flags);
+        (instance, adapter)
+    };
+    let (instance, adapter) = open(backend.flags());
+    match (adapter, backend) {
+        (Some(a), _) => Ok((instance, a)),
+        (None, Backend::Auto) => {
+            drop(instance);
+            match open(wgpu::Backends::GL) {
+                (i, Some(a)) => Ok((i, a)),
+                (_, None) => Err(no_adapter(backend)),
+            }
+        }
+        (None, _) => Err(no_adapter(backend)),
+    }
+}
+
+fn no_adapter(backend: Backend) -> RenderError {
+    RenderError::NoAdapter {
+        backend: format!("{backend:?}").to_lowercase(),
+        detail: INSTALL_HINT.to_string(),
+    }
+}
+
+/// Ranks one backend's adapters: discrete GPUs, integrated GPUs, others, then software
+/// rasterizers.
+fn pick_adapter(instance: &wgpu::Instance, flags: wgpu::Backends) -> Option<wgpu::Adapter> {
+    let adapters = pollster::block_on(instance.enumerate_adapters(flags));
     let rank = |a: &wgpu::Adapter| {
         let info = a.get_info();
         let software = info.device_type == wgpu::DeviceType::Cpu
             || info.name.to_ascii_lowercase().contains("llvmpipe")
             || info.name.to_ascii_lowercase().contains("softpipe");
-        let kind = match info.device_type {
+        match info.device_type {
             _ if software => 3,
             wgpu::DeviceType::DiscreteGpu => 0,
             wgpu::DeviceType::IntegratedGpu => 1,
             _ => 2,
-        };
-        let api = match (software, info.backend) {
-            (false, wgpu::Backend::Vulkan) | (true, wgpu::Backend::Gl) => 0,
-            _ => 1,
-        };
-        (kind, api)
+        }
     };
-    adapters
-        .into_iter()
-        .min_by_key(rank)
-        .ok_or_else(|| RenderError::NoAdapter {
-            backend: format!("{backend:?}").to_lowercase(),
-            detail: INSTALL_HINT.to_string(),
-        })
+    adapters.into_iter().min_by_key(rank)
 }
 
 impl Renderer {
@@ -158,10 +179,7 @@ impl Renderer {
         backend: Backend,
     ) -> Result<Self> {
         camera.validate().map_err(RenderError::Config)?;
-        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
-        desc.backends = backend.flags();
-        let instance = wgpu::Instance::new(desc);
-        let adapter = pick_adapter(&instance, backend)?;
+        let (_instance, adapter) = open_adapter(backend)?;
         let info = adapter.get_info();
         let adapter_name = format!("{} ({:?}, {})", info.name, info.backend, info.driver);
         tracing::info!(adapter = %adapter_name, "render adapter");

@@ -201,3 +201,20 @@ fn loading_another_track_equals_a_fresh_renderer() {
         renderer(&b).render_input(&pose).unwrap()
     );
 }
+
+#[test]
+fn auto_never_mixes_vulkan_and_gl() {
+    // With both backends open in one process, Mesa's software drivers corrupted the heap
+    // in about 1 run in 50. Auto takes Vulkan whenever Vulkan has an adapter, GL only
+    // when it has none.
+    let t = fixture("short_straight");
+    let cam = CameraConfig::default();
+    let auto = renderer(&t);
+    match Renderer::new(&t, &cam, &SceneConfig::default(), Backend::Vulkan) {
+        Ok(vk) => {
+            assert!(auto.adapter().contains("Vulkan"), "{}", auto.adapter());
+            assert_eq!(auto.adapter(), vk.adapter());
+        }
+        Err(_) => assert!(auto.adapter().contains("Gl"), "{}", auto.adapter()),
+    }
+}
