@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 
 mod bench;
 mod drive;
+mod experiment_cmd;
 mod output;
 mod record_cmd;
 mod render_cmd;
@@ -33,6 +34,8 @@ enum Command {
     /// Inspect and draw track files.
     #[command(subcommand)]
     Track(TrackCommand),
+    /// Run the thesis's experiment end to end (default: the quick preset into runs/).
+    Experiment(experiment_cmd::ExperimentArgs),
     /// Drive tracks with a driver and report distance driven per run (the thesis's table).
     Drive(drive::DriveArgs),
     /// Render the car camera at a point of a track: the 800x600 frame and the 200x66 model input.
@@ -122,6 +125,7 @@ fn main() -> ExitCode {
             track_cmd::map(&file, &out, width)
         }
         Command::Drive(args) => drive::run(&args),
+        Command::Experiment(args) => experiment_cmd::run(&args),
         Command::Bench(BenchCommand::Sim(args)) => bench::sim(&args),
         Command::Bench(BenchCommand::Render(args)) => bench::render(&args),
         Command::Bench(BenchCommand::Policy(args)) => bench::policy(&args),

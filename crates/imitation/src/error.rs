@@ -27,6 +27,12 @@ pub enum ImitationError {
     /// Rendering failed.
     #[error(transparent)]
     Render(#[from] lanekeep_render::RenderError),
+    /// A track file is invalid.
+    #[error(transparent)]
+    Track(#[from] lanekeep_track::TrackError),
+    /// The policy failed (training diverged, a checkpoint is corrupt, ...).
+    #[error(transparent)]
+    Policy(#[from] lanekeep_policy::PolicyError),
     /// A setting is out of range.
     #[error("{0}")]
     Config(String),

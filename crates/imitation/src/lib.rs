@@ -1,5 +1,6 @@
-//! The lanekeep imitation loop (under construction): the camera in the driving loop,
-//! datasets of frames with steering labels and provenance, and expert recording.
+//! The lanekeep imitation loop: the camera in the driving loop, datasets of frames with
+//! steering labels and provenance, expert recording, the safety strategy, and the
+//! experiment runner that compares the algorithms.
 //!
 //! - [`camera_loop`]: episodes where every decision renders the 66x200 model input from
 //!   the car's pose and gives it to the driver.
@@ -12,10 +13,14 @@
 //!   steering perturbations that provoke the expert's interventions there.
 //! - [`supervise`]: the policy at the wheel under that rule, with a camera, counting
 //!   takeovers.
+//! - [`experiment`]: the whole study: base model, iterations of collection, training and
+//!   evaluation per algorithm, resumable state and `results.json`.
 
 pub mod camera_loop;
 pub mod dataset;
 pub mod error;
+pub mod experiment;
+pub mod fsutil;
 pub mod phase2;
 pub mod record;
 pub mod safety;
@@ -29,4 +34,5 @@ pub use record::{RecordPlan, RecordSummary, record_expert};
 pub use safety::{InControl, SafetyConfig, SafetyRule, Trigger, Verdict};
 pub use supervise::{
     CollectPlan, PolicyDriver, Supervised, SupervisedRun, collect_supervised, drive_supervised,
+    drive_supervised_from,
 };

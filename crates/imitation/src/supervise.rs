@@ -6,7 +6,7 @@ use lanekeep_render::{Image, Renderer};
 use lanekeep_sim::{Driver, Observation, PurePursuit, RunRecord, SimConfig};
 use lanekeep_track::Track;
 
-use crate::camera_loop::drive_with_camera;
+use crate::camera_loop::drive_with_camera_from;
 use crate::error::Result;
 use crate::safety::{InControl, SafetyConfig, SafetyRule, Verdict};
 
@@ -73,13 +73,28 @@ pub fn drive_supervised(
     renderer: &mut Renderer,
     policy: &mut dyn Driver,
     safety: &SafetyConfig,
+    on_decision: impl FnMut(&Observation<'_>, &Image, &Supervised) -> Result<bool>,
+) -> Result<SupervisedRun> {
+    drive_supervised_from(track, cfg, seed, 0.0, renderer, policy, safety, on_decision)
+}
+
+/// [`drive_supervised`] starting at arc length `start_s`.
+#[allow(clippy::too_many_arguments)]
+pub fn drive_supervised_from(
+    track: &Track,
+    cfg: &SimConfig,
+    seed: u64,
+    start_s: f64,
+    renderer: &mut Renderer,
+    policy: &mut dyn Driver,
+    safety: &SafetyConfig,
     mut on_decision: impl FnMut(&Observation<'_>, &Image, &Supervised) -> Result<bool>,
 ) -> Result<SupervisedRun> {
     let mut rule = SafetyRule::new(*safety);
     let mut expert = PurePursuit::default();
     policy.reset();
     let mut expert_decisions = 0;
-    let record = drive_with_camera(track, cfg, seed, renderer, |obs, input| {
+    let record = drive_with_camera_from(track, cfg, seed, start_s, renderer, |obs, input| {
         let policy_cmd = policy.steer(obs);
         let expert_cmd = expert.command(obs);
         let verdict = rule.decide(&obs.frenet, policy_cmd, expert_cmd);
@@ -115,8 +130,12 @@ pub struct CollectPlan {
     pub iteration: u32,
     /// Run number for provenance.
     pub run: u32,
-    /// Stop once the writer holds this many new samples.
+    /// Stop once this run has added this many samples.
     pub budget: u64,
+    /// Start at this arc length (0: the route start).
+    pub start_s: f64,
+    /// End the run once the car passes this arc length (`None`: drive to the end).
+    pub stop_s: Option<f64>,
 }
 
 /// SafeDAgger's collection: drives `policy` under the safety rule and keeps the frames
@@ -135,15 +154,16 @@ pub fn collect_supervised(
 ) -> Result<(SupervisedRun, u64)> {
     use crate::dataset::{Controller, SampleMeta};
     let mut added = 0u64;
-    let run = drive_supervised(
+    let run = drive_supervised_from(
         track,
         cfg,
         seed,
+        plan.start_s,
         renderer,
         policy,
         safety,
         |obs, input, s| {
-            if added >= plan.budget {
+            if added >= plan.budget || plan.stop_s.is_some_and(|stop| obs.frenet.s > stop) {
                 return Ok(false);
             }
             if s.verdict.control == InControl::Expert {

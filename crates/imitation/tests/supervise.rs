@@ -115,6 +115,8 @@ fn collection_keeps_expert_frames_and_takeover_triggers() {
         iteration: 2,
         run: 1,
         budget: 1000,
+        start_s: 0.0,
+        stop_s: None,
     };
     let cfg = SimConfig::default();
     let (run, added) = collect_supervised(

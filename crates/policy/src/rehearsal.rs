@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 pub const DEFAULT_CAPACITY: usize = 23;
 
 /// Vitter's algorithm R over items of type `T`.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Reservoir<T> {
     capacity: usize,
     seen: u64,

@@ -19,7 +19,7 @@
 //! chunk is the bytes at `i * frame_bytes`.
 
 use std::fs::File;
-use std::io::{BufReader, Read, Write};
+use std::io::{BufReader, Read};
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
@@ -168,17 +168,7 @@ pub(crate) fn crc_of(path: &Path, limit: u64) -> Result<(u32, u64)> {
 }
 
 pub(crate) fn write_manifest(dir: &Path, m: &Manifest) -> Result<()> {
-    let path = dir.join(MANIFEST);
-    let tmp = dir.join(format!(".{MANIFEST}.{}.tmp", std::process::id()));
-    let mut text = serde_json::to_string_pretty(m).expect("manifest serialises");
-    text.push('\n');
-    let res = (|| {
-        let mut f = File::create(&tmp)?;
-        f.write_all(text.as_bytes())?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, &path)
-    })();
-    res.map_err(|e| io_err(&path, e))
+    crate::fsutil::write_json_atomic(&dir.join(MANIFEST), m)
 }
 
 pub(crate) fn read_manifest(dir: &Path) -> Result<Manifest> {

@@ -1,0 +1,277 @@
+//! One iteration's data collection, in the thesis's two phases.
+//!
+//! - Phase one: the model fails a training track. It drives the failing training tracks
+//!   under the safety rule; the expert takes over where it fails, and those frames (plus
+//!   each takeover's trigger frame) are kept.
+//! - Phase two: it finishes both training tracks but not the test track. The curves of
+//!   the training tracks most like the test-track failure (same turn direction, nearest
+//!   radius) are driven from a little before to a little after, with seeded steering
+//!   pulses on the policy's commands so that the expert has to step in. The test track's
+//!   geometry is looked at; it is never driven for data.
+//!
+//! DAgger collects the same way but drives a beta-mixture of expert and policy with no
+//! takeover rule, and keeps every frame.
+
+use lanekeep_policy::PilotNet;
+use lanekeep_sim::{Driver, Mixture, Observation, PurePursuit, seed};
+
+use super::config::{Algorithm, ExperimentConfig};
+use super::results::{Phase, RunResult};
+use super::workers::{NamedTrack, with_renderer};
+use crate::camera_loop::drive_with_camera_from;
+use crate::dataset::{Controller, DatasetWriter, SampleMeta};
+use crate::error::{ImitationError, Result};
+use crate::phase2::{Perturbed, similar_stretches};
+use crate::supervise::{CollectPlan, PolicyDriver, collect_supervised};
+
+/// How an iteration's collection went.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Collected {
+    /// Which phase.
+    pub phase: Phase,
+    /// Samples written.
+    pub samples: u64,
+    /// Runs driven.
+    pub runs: u32,
+    /// Simulated seconds driven.
+    pub simulated_s: f64,
+}
+
+/// Where one collection run drives.
+#[derive(Debug, Clone, Copy)]
+struct Leg {
+    track: usize,
+    start_s: f64,
+    stop_s: Option<f64>,
+    perturb: bool,
+}
+
+/// The phase the previous evaluation calls for, and its legs; `None` when everything
+/// finished (nothing left to learn).
+fn plan_legs(
+    cfg: &ExperimentConfig,
+    tracks: &[NamedTrack],
+    previous: &[RunResult],
+) -> Option<(Phase, Vec<Leg>)> {
+    let failing: Vec<usize> = tracks
+        .iter()
+        .enumerate()
+        .filter(|(_, t)| !t.test)
+        .filter(|(_, t)| previous.iter().any(|r| r.track == t.stem && !r.finished))
+        .map(|(i, _)| i)
+        .collect();
+    if !failing.is_empty() {
+        let legs = failing
+            .into_iter()
+            .map(|track| Leg {
+                track,
+                start_s: 0.0,
+                stop_s: None,
+                perturb: false,
+            })
+            .collect();
+        return Some((Phase::FailingTrainingTracks, legs));
+    }
+    let test = tracks.iter().find(|t| t.test)?;
+    let fail_s = previous
+        .iter()
+        .filter(|r| r.test_track && !r.finished)
+        .map(|r| r.end_s_m)
+        .min_by(f64::total_cmp)?;
+    let train: Vec<(usize, &NamedTrack)> =
+        tracks.iter().enumerate().filter(|(_, t)| !t.test).collect();
+    let refs: Vec<&lanekeep_track::Track> = train.iter().map(|(_, t)| &t.track).collect();
+    let c = &cfg.collection;
+    let mut legs: Vec<Leg> = similar_stretches(&test.track, fail_s, &refs, c.lead_m)
+        .into_iter()
+        .take(c.stretches)
+        .map(|s| Leg {
+            track: train[s.track].0,
+            start_s: s.start_s,
+            stop_s: Some(s.apex_s + c.after_m),
+            perturb: true,
+        })
+        .collect();
+    if legs.is_empty() {
+        // The failure is on a straight, or no training curve turns that way: disturb the
+        // policy along whole training tracks instead.
+        legs = train
+            .iter()
+            .map(|&(track, _)| Leg {
+                track,
+                start_s: 0.0,
+                stop_s: None,
+                perturb: true,
+            })
+            .collect();
+    }
+    Some((Phase::SimilarStretches, legs))
+}
+
+/// Whether the previous evaluation leaves anything to collect for.
+pub fn needs_data(cfg: &ExperimentConfig, tracks: &[NamedTrack], previous: &[RunResult]) -> bool {
+    plan_legs(cfg, tracks, previous).is_some()
+}
+
+/// Collects iteration `iteration`'s data for `algorithm` with `net` (the previous
+/// iteration's model) into `writer`, given that model's evaluation `previous`.
+/// `beta` is DAgger's expert share. `progress(samples, budget)` after every run.
+#[allow(clippy::too_many_arguments)]
+pub fn collect(
+    cfg: &ExperimentConfig,
+    tracks: &[NamedTrack],
+    algorithm: Algorithm,
+    iteration: u32,
+    net: &PilotNet,
+    beta: f64,
+    previous: &[RunResult],
+    writer: &mut DatasetWriter,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<Collected> {
+    let (phase, legs) = plan_legs(cfg, tracks, previous)
+        .ok_or_else(|| ImitationError::Config("nothing to collect: every run finished".into()))?;
+    let c = &cfg.collection;
+    let mut out = Collected {
+        phase,
+        samples: 0,
+        runs: 0,
+        simulated_s: 0.0,
+    };
+    while out.samples < c.budget && out.runs < c.max_runs {
+        let leg = legs[out.runs as usize % legs.len()];
+        out.runs += 1;
+        let nt = &tracks[leg.track];
+        if nt.test {
+            return Err(ImitationError::Config(
+                "internal error: a collection leg on the test track".into(),
+            ));
+        }
+        let run_seed = seed::derive(
+            cfg.seed,
+            &format!(
+                "collect/{}/{iteration}/{}/{}",
+                algorithm.as_str(),
+                nt.stem,
+                out.runs
+            ),
+        );
+        let plan = CollectPlan {
+            track_name: nt.stem.clone(),
+            iteration,
+            run: out.runs,
+            budget: c.budget - out.samples,
+            start_s: leg.start_s,
+            stop_s: leg.stop_s,
+        };
+        let (added, simulated) = with_renderer(&nt.track, &cfg.camera, cfg.backend, |r| {
+            if algorithm == Algorithm::Dagger {
+                let mix = Mixture::new(
+                    PurePursuit::default(),
+                    PolicyDriver::new(net),
+                    beta,
+                    seed::stream(run_seed, "mixture"),
+                );
+                collect_mixture(
+                    cfg,
+                    nt,
+                    run_seed,
+                    r,
+                    perturbed(mix, &leg, cfg, run_seed),
+                    &plan,
+                    writer,
+                )
+            } else {
+                let mut driver = perturbed(PolicyDriver::new(net), &leg, cfg, run_seed);
+                let (run, added) = collect_supervised(
+                    &nt.track,
+                    &cfg.sim,
+                    run_seed,
+                    r,
+                    &mut driver,
+                    &cfg.safety,
+                    &plan,
+                    writer,
+                )?;
+                Ok((added, run.record.duration_s))
+            }
+        })?;
+        out.samples += added;
+        out.simulated_s += simulated;
+        progress(out.samples, c.budget);
+    }
+    if out.samples == 0 {
+        return Err(ImitationError::Config(format!(
+            "{} iteration {iteration}: {} collection runs gave no samples",
+            algorithm.as_str(),
+            out.runs
+        )));
+    }
+    Ok(out)
+}
+
+/// `d` with the leg's steering pulses (none off phase two; the stream is drawn either way).
+fn perturbed<D: Driver>(d: D, leg: &Leg, cfg: &ExperimentConfig, run_seed: u64) -> Perturbed<D> {
+    let c = &cfg.collection;
+    Perturbed::new(
+        d,
+        if leg.perturb { c.perturb_rate } else { 0.0 },
+        c.perturb_amplitude,
+        c.perturb_length,
+        seed::stream(run_seed, "perturb"),
+    )
+}
+
+/// DAgger's collection run: the mixture drives (until the car fails, the leg ends or the
+/// budget is spent) and every frame is kept with the expert's label.
+fn collect_mixture(
+    cfg: &ExperimentConfig,
+    nt: &NamedTrack,
+    run_seed: u64,
+    renderer: &mut lanekeep_render::Renderer,
+    mut driver: Perturbed<Mixture<PurePursuit, PolicyDriver<'_>>>,
+    plan: &CollectPlan,
+    writer: &mut DatasetWriter,
+) -> Result<(u64, f64)> {
+    let mut labeller = PurePursuit::default();
+    driver.reset();
+    let mut added = 0u64;
+    let rec = drive_with_camera_from(
+        &nt.track,
+        &cfg.sim,
+        run_seed,
+        plan.start_s,
+        renderer,
+        |obs: &Observation<'_>, input| {
+            if added >= plan.budget || plan.stop_s.is_some_and(|s| obs.frenet.s > s) {
+                return Ok(None);
+            }
+            let steer = driver.steer(obs);
+            let label = labeller.command(obs);
+            let f = &obs.frenet;
+            writer.push(
+                &input.rgb,
+                &SampleMeta {
+                    steering: label,
+                    iteration: plan.iteration,
+                    track: plan.track_name.clone(),
+                    run: plan.run,
+                    decision: obs.decision,
+                    s_m: f.s,
+                    lateral_m: f.lateral_offset,
+                    heading_error_rad: f.heading_error,
+                    driver: if driver.inner.last_was_first() {
+                        Controller::Expert
+                    } else {
+                        Controller::Policy
+                    },
+                    safe: f.lateral_offset.abs() <= cfg.safety.max_lateral_m,
+                    seed: run_seed,
+                },
+            )?;
+            added += 1;
+            Ok(Some(steer))
+        },
+    )?;
+    writer.commit()?;
+    Ok((added, rec.duration_s))
+}

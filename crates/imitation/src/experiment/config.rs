@@ -1,0 +1,524 @@
+//! The experiment configuration: a TOML file (presets in `assets/experiments/`), every
+//! section optional but `[tracks]`, with the thesis's numbers as defaults.
+//!
+//! ```toml
+//! name = "paper"
+//! seed = 20180423
+//! iterations = 10                # at most; an algorithm stops early once it finishes all
+//! stop_when_all_finished = true  # tracks in all runs
+//! algorithms = ["naive", "safedagger", "ewc_sd", "ewc_sd_rehearsal", "dagger", "ewc_sd_online"]
+//!
+//! [tracks]                       # paths relative to this file
+//! train = ["../../tracks/train1.toml", "../../tracks/train2.toml"]
+//! test = "../../tracks/test.toml"  # evaluated on, never collected on
+//!
+//! [base]        samples = 901, track = 0 (index into train)
+//! [collection]  budget = 450 new samples per iteration, max_runs, phase-two settings
+//! [evaluation]  runs = 3 per track, takeovers = true (a supervised run per run)
+//! [train]       the policy's TrainConfig (epochs 28, batch 50, lr 1e-4, l2 1e-4, ...)
+//! [aggregate]   epochs = 75 for SafeDAGGER and DAgger (they retrain on all data)
+//! [ewc]         lambda 5000, fisher_samples 80, fisher "output", online_gamma 0.9
+//! [rehearsal]   capacity 23
+//! [dagger]      beta_decay 0.5 (beta_i = beta_decay^i: expert share of iteration i)
+//! [safety]      the takeover rule (see `safety`)
+//! [sim] [camera] backend = "auto"
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use lanekeep_policy::{
+    DEFAULT_CAPACITY, DEFAULT_FISHER_SAMPLES, DEFAULT_LAMBDA, FisherKind, TrainConfig,
+};
+use lanekeep_render::{Backend, CameraConfig};
+use lanekeep_sim::SimConfig;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ImitationError, Result};
+use crate::safety::SafetyConfig;
+
+/// The algorithms compared, all starting from one base model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Algorithm {
+    /// Fine-tunes on the new data only, unprotected.
+    Naive,
+    /// Aggregates all data and retrains (the thesis's baseline).
+    Safedagger,
+    /// New data only, protected by EWC (the thesis's contribution).
+    EwcSd,
+    /// EWC-SD plus a reservoir of earlier examples.
+    EwcSdRehearsal,
+    /// EWC-SD with one running Fisher (online EWC).
+    EwcSdOnline,
+    /// DAgger: a beta-mixture of expert and policy drives, every frame labelled, all data
+    /// aggregated.
+    Dagger,
+}
+
+impl Algorithm {
+    /// All algorithms, in report order.
+    pub const ALL: [Algorithm; 6] = [
+        Algorithm::Naive,
+        Algorithm::Safedagger,
+        Algorithm::EwcSd,
+        Algorithm::EwcSdRehearsal,
+        Algorithm::Dagger,
+        Algorithm::EwcSdOnline,
+    ];
+
+    /// The snake_case name used in configs, folders and results.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Algorithm::Naive => "naive",
+            Algorithm::Safedagger => "safedagger",
+            Algorithm::EwcSd => "ewc_sd",
+            Algorithm::EwcSdRehearsal => "ewc_sd_rehearsal",
+            Algorithm::EwcSdOnline => "ewc_sd_online",
+            Algorithm::Dagger => "dagger",
+        }
+    }
+
+    /// The name the thesis uses.
+    pub fn label(self) -> &'static str {
+        match self {
+            Algorithm::Naive => "Naive",
+            Algorithm::Safedagger => "SafeDAGGER",
+            Algorithm::EwcSd => "EWC-SD",
+            Algorithm::EwcSdRehearsal => "EWC-SD + rehearsal",
+            Algorithm::EwcSdOnline => "EWC-SD (online EWC)",
+            Algorithm::Dagger => "DAgger",
+        }
+    }
+
+    /// Whether it trains on all data gathered so far.
+    pub fn aggregates(self) -> bool {
+        matches!(self, Algorithm::Safedagger | Algorithm::Dagger)
+    }
+
+    /// Whether it trains with an EWC penalty.
+    pub fn uses_ewc(self) -> bool {
+        matches!(
+            self,
+            Algorithm::EwcSd | Algorithm::EwcSdRehearsal | Algorithm::EwcSdOnline
+        )
+    }
+}
+
+/// Which tracks.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TracksConfig {
+    /// Training tracks: data is collected here.
+    pub train: Vec<PathBuf>,
+    /// The test track: evaluated on, never collected on.
+    pub test: PathBuf,
+}
+
+/// The base model's data.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BaseConfig {
+    /// Expert samples recorded (the thesis's 901).
+    pub samples: u64,
+    /// Index into `tracks.train` of the track they come from.
+    pub track: usize,
+    /// Epochs of the base model's behaviour cloning (default: `train.epochs`).
+    pub epochs: Option<usize>,
+}
+
+impl Default for BaseConfig {
+    fn default() -> Self {
+        Self {
+            samples: 901,
+            track: 0,
+            epochs: None,
+        }
+    }
+}
+
+/// How each iteration's data is gathered.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CollectionConfig {
+    /// New samples per iteration (the thesis had 418-491).
+    pub budget: u64,
+    /// Runs tried at most per iteration before training on what there is.
+    pub max_runs: u32,
+    /// Phase two: start this far before a chosen curve's apex, metres.
+    pub lead_m: f64,
+    /// Phase two: stop this far past the apex, metres.
+    pub after_m: f64,
+    /// Phase two: how many of the most similar curves to cycle through.
+    pub stretches: usize,
+    /// Phase two: chance per decision that a steering pulse starts.
+    pub perturb_rate: f64,
+    /// Phase two: pulse size, command units.
+    pub perturb_amplitude: f64,
+    /// Phase two: pulse length, decisions.
+    pub perturb_length: u32,
+}
+
+impl Default for CollectionConfig {
+    fn default() -> Self {
+        Self {
+            budget: 450,
+            max_runs: 30,
+            lead_m: 40.0,
+            after_m: 60.0,
+            stretches: 3,
+            perturb_rate: 0.15,
+            perturb_amplitude: 0.35,
+            perturb_length: 3,
+        }
+    }
+}
+
+/// The evaluation protocol.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvalConfig {
+    /// Runs per track per iteration (seeded perturbations differ per run).
+    pub runs: u32,
+    /// Also drive each run under the safety rule and count the expert's takeovers needed
+    /// to get through the whole track.
+    pub takeovers: bool,
+}
+
+impl Default for EvalConfig {
+    fn default() -> Self {
+        Self {
+            runs: 3,
+            takeovers: true,
+        }
+    }
+}
+
+/// Retraining on aggregated data.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AggregateConfig {
+    /// Epochs for SafeDAGGER and DAgger (the thesis's 75).
+    pub epochs: usize,
+}
+
+impl Default for AggregateConfig {
+    fn default() -> Self {
+        Self { epochs: 75 }
+    }
+}
+
+/// EWC settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EwcConfig {
+    /// Strength.
+    pub lambda: f64,
+    /// Examples set aside per iteration for its Fisher (never trained on).
+    pub fisher_samples: usize,
+    /// Which diagonal Fisher.
+    pub fisher: FisherKind,
+    /// Online EWC's decay of the old Fisher.
+    pub online_gamma: f64,
+}
+
+impl Default for EwcConfig {
+    fn default() -> Self {
+        Self {
+            lambda: DEFAULT_LAMBDA,
+            fisher_samples: DEFAULT_FISHER_SAMPLES,
+            fisher: FisherKind::default(),
+            online_gamma: 0.9,
+        }
+    }
+}
+
+/// Rehearsal settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RehearsalConfig {
+    /// Reservoir size (the thesis's 23).
+    pub capacity: usize,
+}
+
+impl Default for RehearsalConfig {
+    fn default() -> Self {
+        Self {
+            capacity: DEFAULT_CAPACITY,
+        }
+    }
+}
+
+/// DAgger's mixture schedule.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DaggerConfig {
+    /// Iteration `i` lets the expert steer each decision with probability
+    /// `beta_decay^i` (Ross et al.'s `beta_i = p^(i-1)`, the base model being `i = 1`).
+    pub beta_decay: f64,
+}
+
+impl Default for DaggerConfig {
+    fn default() -> Self {
+        Self { beta_decay: 0.5 }
+    }
+}
+
+fn default_seed() -> u64 {
+    20180423
+}
+fn default_iterations() -> u32 {
+    10
+}
+fn yes() -> bool {
+    true
+}
+fn default_algorithms() -> Vec<Algorithm> {
+    Algorithm::ALL.to_vec()
+}
+
+/// A whole experiment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentConfig {
+    /// A name for reports.
+    #[serde(default)]
+    pub name: String,
+    /// The one seed every stream derives from.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// Iterations at most.
+    #[serde(default = "default_iterations")]
+    pub iterations: u32,
+    /// Stop an algorithm once its model finishes every track in every run.
+    #[serde(default = "yes")]
+    pub stop_when_all_finished: bool,
+    /// The algorithms, in this order in reports.
+    #[serde(default = "default_algorithms")]
+    pub algorithms: Vec<Algorithm>,
+    /// Tracks.
+    pub tracks: TracksConfig,
+    /// The base model's data.
+    #[serde(default)]
+    pub base: BaseConfig,
+    /// Collection.
+    #[serde(default)]
+    pub collection: CollectionConfig,
+    /// Evaluation.
+    #[serde(default)]
+    pub evaluation: EvalConfig,
+    /// Training (the base model and the new-data algorithms).
+    #[serde(default)]
+    pub train: TrainConfig,
+    /// Retraining on aggregated data.
+    #[serde(default)]
+    pub aggregate: AggregateConfig,
+    /// EWC.
+    #[serde(default)]
+    pub ewc: EwcConfig,
+    /// Rehearsal.
+    #[serde(default)]
+    pub rehearsal: RehearsalConfig,
+    /// DAgger.
+    #[serde(default)]
+    pub dagger: DaggerConfig,
+    /// The expert's takeover rule.
+    #[serde(default)]
+    pub safety: SafetyConfig,
+    /// Simulator.
+    #[serde(default)]
+    pub sim: SimConfig,
+    /// Camera.
+    #[serde(default)]
+    pub camera: CameraConfig,
+    /// Graphics backend (frames, and so policy runs, differ slightly between them).
+    #[serde(default)]
+    pub backend: Backend,
+}
+
+/// The presets shipped in `assets/experiments/`.
+pub const PRESETS: [(&str, &str); 3] = [
+    (
+        "quick",
+        include_str!("../../../../assets/experiments/quick.toml"),
+    ),
+    (
+        "paper",
+        include_str!("../../../../assets/experiments/paper.toml"),
+    ),
+    (
+        "tiny",
+        include_str!("../../../../assets/experiments/tiny.toml"),
+    ),
+];
+
+impl ExperimentConfig {
+    /// Parses `text` (from `path`, which names errors), resolves the track paths against
+    /// `base_dir`, and validates.
+    pub fn from_toml_str(text: &str, path: &Path, base_dir: &Path) -> Result<Self> {
+        let mut cfg: ExperimentConfig =
+            toml::from_str(text).map_err(|e| ImitationError::Dataset {
+                path: path.to_path_buf(),
+                reason: format!("not a valid experiment config: {e}"),
+            })?;
+        let resolve = |p: &PathBuf| {
+            if p.is_absolute() {
+                p.clone()
+            } else {
+                base_dir.join(p)
+            }
+        };
+        cfg.tracks.train = cfg.tracks.train.iter().map(resolve).collect();
+        cfg.tracks.test = resolve(&cfg.tracks.test);
+        cfg.validate().map_err(|reason| ImitationError::Dataset {
+            path: path.to_path_buf(),
+            reason,
+        })?;
+        Ok(cfg)
+    }
+
+    /// Loads a config file; track paths are relative to its folder.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|source| ImitationError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        Self::from_toml_str(&text, path, dir)
+    }
+
+    /// A preset by name, its tracks resolved inside `repo` (the folder holding `assets/`).
+    pub fn preset(name: &str, repo: &Path) -> Result<Self> {
+        let (_, text) = PRESETS.iter().find(|(n, _)| *n == name).ok_or_else(|| {
+            ImitationError::Config(format!(
+                "no preset named {name:?} (have: {})",
+                PRESETS.map(|(n, _)| n).join(", ")
+            ))
+        })?;
+        let dir = repo.join("assets/experiments");
+        Self::from_toml_str(text, &dir.join(format!("{name}.toml")), &dir)
+    }
+
+    /// Checks ranges and consistency; the message names the field.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        if self.iterations == 0 {
+            return Err("iterations must be at least 1".into());
+        }
+        if self.algorithms.is_empty() {
+            return Err("algorithms must name at least one algorithm".into());
+        }
+        let mut seen = self.algorithms.clone();
+        seen.sort();
+        seen.dedup();
+        if seen.len() != self.algorithms.len() {
+            return Err("algorithms lists an algorithm twice".into());
+        }
+        if self.tracks.train.is_empty() {
+            return Err("tracks.train must list at least one training track".into());
+        }
+        let stems: Vec<String> = self.track_paths().iter().map(|p| stem(p)).collect();
+        for (i, s) in stems.iter().enumerate() {
+            if stems[..i].contains(s) {
+                return Err(format!(
+                    "tracks: two tracks share the file name {s:?} (names identify tracks in results)"
+                ));
+            }
+        }
+        if self.base.track >= self.tracks.train.len() {
+            return Err(format!(
+                "base.track is {} but there are {} training tracks",
+                self.base.track,
+                self.tracks.train.len()
+            ));
+        }
+        if self.base.samples == 0 {
+            return Err("base.samples must be at least 1".into());
+        }
+        if self.collection.budget == 0 || self.collection.max_runs == 0 {
+            return Err("collection.budget and collection.max_runs must be at least 1".into());
+        }
+        let c = &self.collection;
+        for (name, v) in [
+            ("collection.lead_m", c.lead_m),
+            ("collection.after_m", c.after_m),
+            ("collection.perturb_amplitude", c.perturb_amplitude),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{name} must be finite and >= 0, got {v}"));
+            }
+        }
+        if !(0.0..=1.0).contains(&c.perturb_rate) {
+            return Err(format!(
+                "collection.perturb_rate must be in [0, 1], got {}",
+                c.perturb_rate
+            ));
+        }
+        if c.stretches == 0 {
+            return Err("collection.stretches must be at least 1".into());
+        }
+        if self.evaluation.runs == 0 {
+            return Err("evaluation.runs must be at least 1".into());
+        }
+        self.train.validate().map_err(|e| format!("train: {e}"))?;
+        if self.aggregate.epochs == 0 || self.base.epochs == Some(0) {
+            return Err("aggregate.epochs and base.epochs must be at least 1".into());
+        }
+        let e = &self.ewc;
+        if !(e.lambda.is_finite() && e.lambda >= 0.0) {
+            return Err(format!(
+                "ewc.lambda must be finite and >= 0, got {}",
+                e.lambda
+            ));
+        }
+        if !(0.0..=1.0).contains(&e.online_gamma) {
+            return Err(format!(
+                "ewc.online_gamma must be in [0, 1], got {}",
+                e.online_gamma
+            ));
+        }
+        let ewc_used = self.algorithms.iter().any(|a| a.uses_ewc());
+        if ewc_used && (e.fisher_samples == 0 || e.fisher_samples as u64 >= c.budget) {
+            return Err(format!(
+                "ewc.fisher_samples ({}) must be at least 1 and below collection.budget ({})",
+                e.fisher_samples, c.budget
+            ));
+        }
+        if ewc_used && e.fisher_samples as u64 > self.base.samples {
+            return Err(format!(
+                "ewc.fisher_samples ({}) exceeds base.samples ({})",
+                e.fisher_samples, self.base.samples
+            ));
+        }
+        if self.rehearsal.capacity == 0 && self.algorithms.contains(&Algorithm::EwcSdRehearsal) {
+            return Err("rehearsal.capacity must be at least 1".into());
+        }
+        if !(0.0..=1.0).contains(&self.dagger.beta_decay) {
+            return Err(format!(
+                "dagger.beta_decay must be in [0, 1], got {}",
+                self.dagger.beta_decay
+            ));
+        }
+        self.safety.validate()?;
+        self.sim.validate().map_err(|e| format!("sim: {e}"))?;
+        self.camera.validate().map_err(|e| format!("camera: {e}"))?;
+        Ok(())
+    }
+
+    /// Training tracks then the test track.
+    pub fn track_paths(&self) -> Vec<PathBuf> {
+        let mut v = self.tracks.train.clone();
+        v.push(self.tracks.test.clone());
+        v
+    }
+
+    /// The resolved config as TOML (what is saved beside the results).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_else(|e| format!("# cannot serialise the config: {e}\n"))
+    }
+}
+
+/// A track's name in results: its file stem.
+pub fn stem(p: &Path) -> String {
+    p.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| p.display().to_string())
+}

@@ -1,0 +1,21 @@
+//! `lanekeep experiment`: the thesis's whole study, run by itself.
+//!
+//! One base model (behaviour cloning on the expert's demonstrations from training track
+//! 1), then for every algorithm up to N iterations of: collect new data with the previous
+//! model at the wheel ([`collect`]), train ([`runner`]: naive fine-tuning, SafeDAGGER's and
+//! DAgger's retraining on all data, EWC-SD's penalty, rehearsal), and the evaluation round
+//! ([`workers::evaluate`]: each track driven `runs` times, plus the takeovers needed).
+//! Results land in `results.json` ([`results`]); the layout of the folder and how resuming
+//! works are described in [`runner`].
+
+pub mod collect;
+pub mod config;
+pub mod results;
+pub mod runner;
+pub mod workers;
+
+pub use config::{Algorithm, ExperimentConfig, PRESETS};
+pub use results::{AlgorithmState, IterationResult, Phase, Results, RunResult, Timing};
+pub use runner::{
+    Mode, Progress, RESULTS_FORMAT, RunOptions, Stage, dataset_dir, iteration_dir, run_experiment,
+};

@@ -1,0 +1,43 @@
+//! Writing files so that a crash never leaves one half-written.
+
+use std::io::Write;
+use std::path::Path;
+
+use crate::error::{ImitationError, Result};
+
+/// Writes `bytes` to `path` through a temporary file in the same folder, synced and
+/// then renamed over `path`: readers see the old file or the new one, never a part.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result.map_err(|source| ImitationError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// [`write_atomic`] of `value` as pretty JSON with a final newline.
+pub fn write_json_atomic<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
+    let mut text = serde_json::to_string_pretty(value).map_err(|e| ImitationError::Dataset {
+        path: path.to_path_buf(),
+        reason: format!("cannot serialise: {e}"),
+    })?;
+    text.push('\n');
+    write_atomic(path, text.as_bytes())
+}
