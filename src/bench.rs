@@ -398,3 +398,135 @@ pub fn policy(args: &PolicyBenchArgs) -> Result<()> {
         ))
     })
 }
+
+/// Arguments of `lanekeep bench loop`.
+#[derive(Debug, Args)]
+pub struct LoopBenchArgs {
+    /// Tracks of the evaluation round.
+    #[arg(long = "track", default_values = ["tracks/train1.toml", "tracks/train2.toml", "tracks/test.toml"])]
+    pub tracks: Vec<PathBuf>,
+    /// Runs per track (the thesis's 3: 9 runs, 2,868 s of driving on the default tracks).
+    #[arg(long, default_value_t = 3)]
+    pub runs: u32,
+    /// A checkpoint to run (default: an untrained PilotNet; the speed is the same).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Apply the policy's steering (default: the expert's, so that every run covers the
+    /// whole track whatever the weights; the policy still runs at every decision).
+    #[arg(long)]
+    pub policy_steers: bool,
+    /// Repeats (the median is reported).
+    #[arg(long, default_value_t = 3)]
+    pub repeat: usize,
+    /// Worker threads (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Serialize)]
+struct LoopBench {
+    threads: usize,
+    repeats: usize,
+    runs: usize,
+    decisions: u64,
+    simulated_s: f64,
+    median_wall_s: f64,
+    real_time_factor: f64,
+    ms_per_decision: f64,
+    adapter: String,
+}
+
+/// `lanekeep bench loop`: the real-time factor of one evaluation round (every run with
+/// the camera rendering and the CNN inferring at every decision), run as the experiment
+/// runs it: in parallel, one renderer per worker thread.
+pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
+    use lanekeep_imitation::drive_with_camera;
+    use lanekeep_imitation::experiment::workers::{adapter_name, with_renderer};
+    use lanekeep_policy::{Architecture, PilotNet, load_checkpoint};
+    use rayon::prelude::*;
+    let tracks = load_tracks(&args.tracks)?;
+    let dev = candle_core::Device::Cpu;
+    let net = match &args.model {
+        Some(p) => load_checkpoint(p, &dev)?.net,
+        None => PilotNet::new(Architecture::default(), 1, &dev)?,
+    };
+    let cfg = SimConfig::default();
+    let cam = lanekeep_render::CameraConfig::default();
+    let backend = lanekeep_render::Backend::Auto;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads)
+        .build()?;
+    let threads = pool.current_num_threads();
+    let jobs: Vec<(usize, u32)> = (0..tracks.len())
+        .flat_map(|t| (1..=args.runs).map(move |r| (t, r)))
+        .collect();
+    let round = || -> Result<(f64, u64, f64)> {
+        let t0 = Instant::now();
+        let out: Vec<(f64, u64)> = jobs
+            .par_iter()
+            .map(|&(t, r)| {
+                let nt = &tracks[t];
+                let s = seed::run_seed(20180423, &nt.stem, r);
+                let mut expert = PurePursuit::default();
+                let mut decisions = 0u64;
+                let rec = with_renderer(&nt.track, &cam, backend, |renderer| {
+                    drive_with_camera(&nt.track, &cfg, s, renderer, |obs, input| {
+                        decisions += 1;
+                        let p = f64::from(net.predict(&input.rgb)?[0]);
+                        let e = expert.command(obs);
+                        Ok(Some(if args.policy_steers { p } else { e }))
+                    })
+                })?;
+                Ok((rec.duration_s, decisions))
+            })
+            .collect::<Result<_, lanekeep_imitation::ImitationError>>()?;
+        let wall = t0.elapsed().as_secs_f64();
+        Ok((
+            out.iter().map(|o| o.0).sum(),
+            out.iter().map(|o| o.1).sum(),
+            wall,
+        ))
+    };
+    let (adapter, measured) = pool.install(|| -> Result<_> {
+        let adapter = adapter_name(&tracks[0].track, &cam, backend)?;
+        // Warm up: every worker makes its renderers once.
+        round()?;
+        let mut m = Vec::new();
+        for _ in 0..args.repeat.max(1) {
+            m.push(round()?);
+        }
+        Ok((adapter, m))
+    })?;
+    let (simulated, decisions) = (measured[0].0, measured[0].1);
+    let wall = median(measured.iter().map(|m| m.2).collect());
+    let report = LoopBench {
+        threads,
+        repeats: measured.len(),
+        runs: jobs.len(),
+        decisions,
+        simulated_s: simulated,
+        median_wall_s: wall,
+        real_time_factor: simulated / wall,
+        ms_per_decision: wall * 1e3 * threads as f64 / decisions as f64,
+        adapter,
+    };
+    if args.json {
+        return crate::output::print_out(&format!("{}\n", serde_json::to_string_pretty(&report)?));
+    }
+    crate::output::print_out(&format!(
+        "evaluation round: {} runs, {:.0} s of driving, {} decisions, {threads} thread(s), {}\n\
+         median wall time of {} repeats: {:.2} s = {:.0}x real time \
+         ({:.2} ms of one thread per decision: render + CNN + physics)\n",
+        report.runs,
+        report.simulated_s,
+        report.decisions,
+        report.adapter,
+        report.repeats,
+        report.median_wall_s,
+        report.real_time_factor,
+        report.ms_per_decision
+    ))
+}

@@ -255,6 +255,7 @@ pub fn run(args: &DriveArgs) -> Result<()> {
                 label: format!("run {r}: {}, {:.0} m", rec.end.as_str(), rec.distance_m),
                 points: rec.trajectory.iter().map(|p| (p.x, p.y)).collect(),
                 failed: !rec.finished,
+                takeovers: Vec::new(),
             })
             .collect();
         let opts = MapOptions {

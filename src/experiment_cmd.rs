@@ -137,8 +137,38 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     let results = run_experiment(&dir, &cfg, mode, &opts)
         .with_context(|| format!("experiment in {}", dir.display()))?;
     bars.finish();
+    let written = lanekeep_report::write_report(&dir)
+        .with_context(|| format!("report of {}", dir.display()))?;
     print_out(&summary(&results, &dir, t0.elapsed().as_secs_f64()))?;
+    print_out(&format!(
+        "Report: {}/report/summary.md ({} files)\n",
+        dir.display(),
+        written.files.len()
+    ))?;
     Ok(())
+}
+
+/// Writes the report of an experiment folder: the thesis's tables 4.1-4.6 (Markdown and
+/// CSV), figure 4.1 and the cost plot (PNG and SVG), maps of the evaluation runs with
+/// failures and takeovers, and summary.md, all into DIR/report/. Works on a finished or a
+/// partial experiment (iterations not run are N/A).
+#[derive(Debug, clap::Args)]
+pub struct ReportArgs {
+    /// The experiment folder (holds results.json).
+    dir: PathBuf,
+}
+
+pub fn report(args: &ReportArgs) -> Result<()> {
+    let written = lanekeep_report::write_report(&args.dir)
+        .with_context(|| format!("report of {}", args.dir.display()))?;
+    let summary = args.dir.join("report/summary.md");
+    let text = std::fs::read_to_string(&summary)
+        .with_context(|| format!("cannot read {}", summary.display()))?;
+    print_out(&format!(
+        "{text}\nwrote {} files into {}/report/\n",
+        written.files.len(),
+        args.dir.display()
+    ))
 }
 
 /// One progress bar for the base model and one per algorithm (iterations done of the

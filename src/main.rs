@@ -36,6 +36,8 @@ enum Command {
     Track(TrackCommand),
     /// Run the thesis's experiment end to end (default: the quick preset into runs/).
     Experiment(experiment_cmd::ExperimentArgs),
+    /// Write an experiment's report (tables 4.1-4.6, figure 4.1, cost, maps, summary.md).
+    Report(experiment_cmd::ReportArgs),
     /// Drive tracks with a driver and report distance driven per run (the thesis's table).
     Drive(drive::DriveArgs),
     /// Render the car camera at a point of a track: the 800x600 frame and the 200x66 model input.
@@ -87,6 +89,9 @@ enum BenchCommand {
     /// Policy speed: training images/s at batch 50, inference latency at batch 1 and
     /// throughput at batch 16 (PilotNet on the CPU). Reports medians over repeats.
     Policy(bench::PolicyBenchArgs),
+    /// The closed loop: real-time factor of one evaluation round (3 tracks x 3 runs, the
+    /// camera rendering and the CNN inferring at every decision, runs in parallel).
+    Loop(bench::LoopBenchArgs),
 }
 
 /// Mesa's Vulkan device-select layer prints `XDG_RUNTIME_DIR is invalid` on headless
@@ -126,9 +131,11 @@ fn main() -> ExitCode {
         }
         Command::Drive(args) => drive::run(&args),
         Command::Experiment(args) => experiment_cmd::run(&args),
+        Command::Report(args) => experiment_cmd::report(&args),
         Command::Bench(BenchCommand::Sim(args)) => bench::sim(&args),
         Command::Bench(BenchCommand::Render(args)) => bench::render(&args),
         Command::Bench(BenchCommand::Policy(args)) => bench::policy(&args),
+        Command::Bench(BenchCommand::Loop(args)) => bench::closed_loop(&args),
         Command::Render(args) => render_cmd::run(&args),
         Command::Record(args) => record_cmd::record(&args),
         Command::Dataset(cmd) => record_cmd::dataset(&cmd),

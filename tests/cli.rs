@@ -229,7 +229,7 @@ fn bad_input_fails_with_a_message_naming_the_file() {
 #[test]
 fn help_explains_the_commands() {
     let h = ok(&["--help"]);
-    for cmd in ["track", "drive", "bench"] {
+    for cmd in ["track", "drive", "bench", "experiment"] {
         assert!(h.contains(cmd), "{h}");
     }
     let h = ok(&["drive", "--help"]);
@@ -237,6 +237,10 @@ fn help_explains_the_commands() {
         h.contains("--seed") && h.contains("--runs") && h.contains("--jobs"),
         "{h}"
     );
+    let h = ok(&["experiment", "--help"]);
+    for flag in ["--preset", "--config", "--resume", "--out", "--jobs"] {
+        assert!(h.contains(flag), "{h}");
+    }
 }
 
 #[test]
@@ -496,5 +500,72 @@ fn a_camera_config_changes_the_view_and_bad_ones_are_refused() {
     assert!(!bad.status.success());
     let err = String::from_utf8_lossy(&bad.stderr);
     assert!(err.contains("cam.toml") && err.contains("pich"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// results.json without the wall-clock figures.
+fn results_without_timing(dir: &Path) -> serde_json::Value {
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("results.json")).unwrap()).unwrap();
+    for it in v["iterations"].as_array_mut().unwrap() {
+        it.as_object_mut().unwrap().remove("timing");
+    }
+    for k in ["train_s", "record_s", "fisher_s", "eval_s"] {
+        v["base"].as_object_mut().unwrap().remove(k);
+    }
+    v
+}
+
+#[test]
+fn experiment_results_do_not_depend_on_the_thread_count() {
+    let dir = tmp("experiment");
+    let run = |name: &str, jobs: &str| {
+        let out = dir.join(name);
+        let stdout = ok(&[
+            "experiment",
+            "--preset",
+            "tiny",
+            "--algorithms",
+            "naive,ewc_sd_rehearsal",
+            "--jobs",
+            jobs,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(stdout.contains("| EWC-SD + rehearsal |"), "{stdout}");
+        for f in [
+            "config.toml",
+            "log.txt",
+            "base/model.safetensors",
+            "base/data/manifest.json",
+        ] {
+            assert!(out.join(f).is_file(), "{f} missing");
+        }
+        results_without_timing(&out)
+    };
+    let one = run("j1", "1");
+    let two = run("j2", "2");
+    assert_eq!(one, two);
+    assert_eq!(
+        one["algorithms"],
+        serde_json::json!(["naive", "ewc_sd_rehearsal"])
+    );
+
+    // A used folder is refused; resuming a folder without an experiment is an error.
+    let again = lanekeep(&[
+        "experiment",
+        "--preset",
+        "tiny",
+        "--out",
+        dir.join("j1").to_str().unwrap(),
+    ]);
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--resume"));
+    let none = lanekeep(&["experiment", "--resume", dir.to_str().unwrap()]);
+    assert!(!none.status.success());
+    assert!(String::from_utf8_lossy(&none.stderr).contains("config.toml"));
+    let bad = lanekeep(&["experiment", "--preset", "tiny", "--algorithms", "nave"]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("unknown algorithm"));
     let _ = std::fs::remove_dir_all(&dir);
 }

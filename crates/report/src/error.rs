@@ -21,6 +21,14 @@ pub enum ReportError {
         /// What went wrong.
         message: String,
     },
+    /// An input file (results, a trajectory) is missing or malformed.
+    #[error("{path}: {reason}")]
+    Input {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
     /// The output name has an extension we cannot write.
     #[error("{path}: unsupported image format (use .png or .svg)")]
     Format {

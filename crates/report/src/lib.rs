@@ -1,13 +1,25 @@
 //! Pictures and tables for lanekeep.
 //!
-//! For now: bird's-eye maps of a track with driven paths ([`write_map`]) and atomic file
-//! output ([`write_atomic`]) that every writer of results uses, so that a crash never
-//! leaves a half-written file in place of a good one.
+//! - [`map`]: bird's-eye maps of a track with driven paths, failures and takeovers.
+//! - [`tables`]: the thesis's tables 4.1-4.6 from an experiment's results, as Markdown
+//!   and CSV, plus the cost and takeover tables.
+//! - [`figures`]: line charts (figure 4.1, the cost plot), PNG or SVG.
+//! - [`experiment`]: `lanekeep report DIR`: all of the above into `DIR/report/`, with
+//!   `summary.md` to open first.
+//! - [`golden`]: comparing distance tables with committed golden files.
+//!
+//! Every file is written atomically ([`write_atomic`]), so a crash never leaves a
+//! half-written file in place of a good one.
 
 pub mod error;
+pub mod experiment;
+pub mod figures;
 pub mod fsutil;
+pub mod golden;
 pub mod map;
+pub mod tables;
 
 pub use error::{ReportError, Result};
+pub use experiment::{load_results, write_report};
 pub use fsutil::write_atomic;
 pub use map::{MapOptions, MapPath, write_map};

@@ -19,6 +19,8 @@ pub struct MapPath {
     pub points: Vec<(f64, f64)>,
     /// Whether the run ended in a failure (drawn with a cross at its end).
     pub failed: bool,
+    /// Where the expert took over (x, y), drawn as diamonds on the path.
+    pub takeovers: Vec<(f64, f64)>,
 }
 
 /// Drawing options.
@@ -52,9 +54,10 @@ const PATH_COLOURS: [RGBColor; 6] = [
     RGBColor(0, 230, 200),
     RGBColor(170, 90, 255),
 ];
-const FONT: &str = "sans-serif";
+/// The font family every chart uses (DejaVu Sans, compiled in).
+pub(crate) const FONT: &str = "sans-serif";
 
-fn ensure_font() {
+pub(crate) fn ensure_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         // The font is compiled in, so maps need no system fonts.
@@ -216,6 +219,15 @@ fn draw<DB: DrawingBackend>(
         let pts: Vec<_> = p.points.iter().map(|&(x, y)| view.px(x, y)).collect();
         if pts.len() >= 2 {
             root.draw(&PathElement::new(pts.clone(), colour.stroke_width(2)))?;
+        }
+        for &(x, y) in &p.takeovers {
+            let (cx, cy) = view.px(x, y);
+            let d = 6;
+            let diamond = vec![(cx, cy - d), (cx + d, cy), (cx, cy + d), (cx - d, cy)];
+            root.draw(&Polygon::new(diamond.clone(), colour.filled()))?;
+            let mut outline = diamond;
+            outline.push((cx, cy - d));
+            root.draw(&PathElement::new(outline, BLACK.stroke_width(1)))?;
         }
         if let Some(&end) = pts.last() {
             if p.failed {

@@ -9,20 +9,20 @@
 //!   pulses on the policy's commands so that the expert has to step in. The test track's
 //!   geometry is looked at; it is never driven for data.
 //!
-//! DAgger collects the same way but drives a beta-mixture of expert and policy with no
-//! takeover rule, and keeps every frame.
+//! DAgger collects the same way but drives a beta-mixture of expert and policy (the
+//! safety rule still steps in, so runs cover whole tracks) and keeps every frame.
 
 use lanekeep_policy::PilotNet;
-use lanekeep_sim::{Driver, Mixture, Observation, PurePursuit, seed};
+use lanekeep_sim::{Driver, Mixture, PurePursuit, seed};
 
 use super::config::{Algorithm, ExperimentConfig};
 use super::results::{Phase, RunResult};
 use super::workers::{NamedTrack, with_renderer};
-use crate::camera_loop::drive_with_camera_from;
 use crate::dataset::{Controller, DatasetWriter, SampleMeta};
 use crate::error::{ImitationError, Result};
 use crate::phase2::{Perturbed, similar_stretches};
-use crate::supervise::{CollectPlan, PolicyDriver, collect_supervised};
+use crate::safety::InControl;
+use crate::supervise::{CollectPlan, PolicyDriver, collect_supervised, drive_supervised_from};
 
 /// How an iteration's collection went.
 #[derive(Debug, Clone, PartialEq)]
@@ -146,14 +146,16 @@ pub fn collect(
                 "internal error: a collection leg on the test track".into(),
             ));
         }
+        // Iteration 1 starts from the one base model: as in the thesis, every
+        // SafeDAgger-style algorithm gets the same first data (DAgger drives a mixture).
+        let who = if iteration == 1 && algorithm != Algorithm::Dagger {
+            "shared"
+        } else {
+            algorithm.as_str()
+        };
         let run_seed = seed::derive(
             cfg.seed,
-            &format!(
-                "collect/{}/{iteration}/{}/{}",
-                algorithm.as_str(),
-                nt.stem,
-                out.runs
-            ),
+            &format!("collect/{who}/{iteration}/{}/{}", nt.stem, out.runs),
         );
         let plan = CollectPlan {
             track_name: nt.stem.clone(),
@@ -221,8 +223,9 @@ fn perturbed<D: Driver>(d: D, leg: &Leg, cfg: &ExperimentConfig, run_seed: u64) 
     )
 }
 
-/// DAgger's collection run: the mixture drives (until the car fails, the leg ends or the
-/// budget is spent) and every frame is kept with the expert's label.
+/// DAgger's collection run: the beta-mixture of expert and policy drives, under the same
+/// safety rule as the others (so a run covers the whole track instead of ending at the
+/// first mistake), and every frame is kept with the expert's label.
 fn collect_mixture(
     cfg: &ExperimentConfig,
     nt: &NamedTrack,
@@ -232,26 +235,27 @@ fn collect_mixture(
     plan: &CollectPlan,
     writer: &mut DatasetWriter,
 ) -> Result<(u64, f64)> {
-    let mut labeller = PurePursuit::default();
-    driver.reset();
     let mut added = 0u64;
-    let rec = drive_with_camera_from(
+    let run = drive_supervised_from(
         &nt.track,
         &cfg.sim,
         run_seed,
         plan.start_s,
         renderer,
-        |obs: &Observation<'_>, input| {
-            if added >= plan.budget || plan.stop_s.is_some_and(|s| obs.frenet.s > s) {
-                return Ok(None);
+        &mut driver,
+        &cfg.safety,
+        |obs, input, s| {
+            if added >= plan.budget || plan.stop_s.is_some_and(|stop| obs.frenet.s > stop) {
+                return Ok(false);
             }
-            let steer = driver.steer(obs);
-            let label = labeller.command(obs);
             let f = &obs.frenet;
+            // The mixture's expert and the supervisor's compute the same command.
+            let expert_steered =
+                s.verdict.control == InControl::Expert || s.policy_cmd == s.expert_cmd;
             writer.push(
                 &input.rgb,
                 &SampleMeta {
-                    steering: label,
+                    steering: s.expert_cmd,
                     iteration: plan.iteration,
                     track: plan.track_name.clone(),
                     run: plan.run,
@@ -259,19 +263,19 @@ fn collect_mixture(
                     s_m: f.s,
                     lateral_m: f.lateral_offset,
                     heading_error_rad: f.heading_error,
-                    driver: if driver.inner.last_was_first() {
+                    driver: if expert_steered {
                         Controller::Expert
                     } else {
                         Controller::Policy
                     },
-                    safe: f.lateral_offset.abs() <= cfg.safety.max_lateral_m,
+                    safe: s.verdict.safe,
                     seed: run_seed,
                 },
             )?;
             added += 1;
-            Ok(Some(steer))
+            Ok(true)
         },
     )?;
     writer.commit()?;
-    Ok((added, rec.duration_s))
+    Ok((added, run.record.duration_s))
 }

@@ -8,6 +8,7 @@
 
 use std::cell::RefCell;
 use std::io::Write;
+use std::mem::ManuallyDrop;
 use std::path::Path;
 
 use lanekeep_policy::PilotNet;
@@ -28,7 +29,11 @@ struct Cached {
 }
 
 thread_local! {
-    static RENDERERS: RefCell<Vec<Cached>> = const { RefCell::new(Vec::new()) };
+    // Never dropped: wgpu's device teardown touches its own thread-locals, which may
+    // already be gone when a thread exits (a panic in debug builds). A pool thread lives
+    // as long as the process; a short-lived thread leaks at most CACHE renderers.
+    static RENDERERS: ManuallyDrop<RefCell<Vec<Cached>>> =
+        const { ManuallyDrop::new(RefCell::new(Vec::new())) };
 }
 
 /// Most renderers a thread keeps.
@@ -84,6 +89,9 @@ pub struct NamedTrack {
     pub test: bool,
 }
 
+/// A supervised run's takeover count and where they happened (arc lengths).
+type Takeovers = (u32, Vec<f64>);
+
 /// One evaluation run's result with its trajectory.
 pub struct Evaluated {
     /// The result row.
@@ -115,7 +123,7 @@ pub fn evaluate(
         .collect();
     let total = jobs.len() as u64;
     let done = std::sync::atomic::AtomicU64::new(0);
-    let outcomes: Vec<(RunRecord, Option<(u32, Vec<f64>)>)> = jobs
+    let outcomes: Vec<(RunRecord, Option<Takeovers>)> = jobs
         .par_iter()
         .map(|&(t, r, supervised)| {
             let nt = &tracks[t];

@@ -1,0 +1,262 @@
+//! The experiment runner on the tiny preset (short fixture tracks): every algorithm runs,
+//! the test track never reaches a dataset, and a killed-and-resumed run ends exactly like
+//! an uninterrupted one. Needs a graphics adapter (Mesa's lavapipe or llvmpipe).
+
+use std::path::{Path, PathBuf};
+
+use lanekeep_imitation::Dataset;
+use lanekeep_imitation::experiment::collect::collect;
+use lanekeep_imitation::experiment::workers::NamedTrack;
+use lanekeep_imitation::experiment::{
+    Algorithm, ExperimentConfig, Mode, Phase, Results, RunOptions, RunResult, dataset_dir,
+    run_experiment,
+};
+use lanekeep_imitation::{DatasetWriter, FrameShape};
+use lanekeep_policy::{Architecture, PilotNet};
+use lanekeep_track::Track;
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("lanekeep-exp-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// results.json as JSON with the wall-clock figures (the only machine-dependent ones)
+/// removed.
+fn without_timing(r: &Results) -> serde_json::Value {
+    let mut v = serde_json::to_value(r).unwrap();
+    for it in v["iterations"].as_array_mut().unwrap() {
+        it.as_object_mut().unwrap().remove("timing");
+    }
+    let base = v["base"].as_object_mut().unwrap();
+    for k in ["train_s", "record_s", "fisher_s", "eval_s"] {
+        base.remove(k);
+    }
+    v
+}
+
+fn quiet() -> RunOptions<'static> {
+    RunOptions {
+        progress: &|_| {},
+        stop_after: None,
+    }
+}
+
+#[test]
+fn every_algorithm_iterates_never_on_the_test_track_and_resume_equals_uninterrupted() {
+    let cfg = ExperimentConfig::preset("tiny", &repo()).unwrap();
+    assert_eq!(cfg.algorithms.len(), 6);
+    let whole = tmp("whole");
+    let a = run_experiment(&whole, &cfg, Mode::Fresh, &quiet()).unwrap();
+
+    // Every algorithm ran at least one iteration, with a full evaluation round each.
+    for &alg in &cfg.algorithms {
+        let its: Vec<_> = a.iterations.iter().filter(|i| i.algorithm == alg).collect();
+        assert!(!its.is_empty(), "{alg:?} ran no iteration");
+        for it in &its {
+            assert!(it.samples > 0 && it.samples <= cfg.collection.budget);
+            assert!(it.validation_mse.is_finite() && it.previous_data_mse.is_finite());
+            let runs: Vec<&RunResult> = a
+                .runs
+                .iter()
+                .filter(|r| r.algorithm == alg && r.iteration == it.iteration)
+                .collect();
+            assert_eq!(runs.len(), 3 * cfg.evaluation.runs as usize);
+            assert!(runs.iter().all(|r| r.takeovers.is_some()));
+        }
+        // Iteration 0 is the shared base model.
+        assert!(
+            a.runs
+                .iter()
+                .any(|r| r.algorithm == alg && r.iteration == 0)
+        );
+    }
+    // What each algorithm keeps: aggregation grows, EWC-SD keeps no examples, rehearsal
+    // keeps its reservoir.
+    let kept = |alg: Algorithm| -> Vec<u64> {
+        a.iterations
+            .iter()
+            .filter(|i| i.algorithm == alg)
+            .map(|i| i.kept_examples)
+            .collect()
+    };
+    let sd = kept(Algorithm::Safedagger);
+    assert!(sd[0] > 60 && sd.windows(2).all(|w| w[1] > w[0]), "{sd:?}");
+    assert!(kept(Algorithm::EwcSd).iter().all(|&k| k == 0));
+    assert!(kept(Algorithm::EwcSdRehearsal).iter().all(|&k| k == 5));
+    let ewc_bytes: Vec<u64> = a
+        .iterations
+        .iter()
+        .filter(|i| i.algorithm == Algorithm::EwcSdOnline)
+        .map(|i| i.ewc_bytes)
+        .collect();
+    assert!(
+        ewc_bytes.windows(2).all(|w| w[0] == w[1]),
+        "online EWC grows: {ewc_bytes:?}"
+    );
+
+    // No frame from the test track in any dataset, and the provenance is consistent.
+    let test = "short_sharp";
+    for &alg in &cfg.algorithms {
+        for it in a.iterations.iter().filter(|i| i.algorithm == alg) {
+            let ds = Dataset::open(&dataset_dir(&whole, alg, it.iteration)).unwrap();
+            assert_eq!(ds.len() as u64, it.samples);
+            for s in ds.samples() {
+                assert_ne!(s.track, test, "{alg:?} iteration {}", it.iteration);
+                assert!(["short_curves", "short_straight"].contains(&s.track.as_str()));
+                assert_eq!(s.iteration, it.iteration);
+            }
+        }
+    }
+    // Iteration 1 starts from the one base model: the SafeDAgger family shares its data.
+    let first = |alg| {
+        let ds = Dataset::open(&dataset_dir(&whole, alg, 1)).unwrap();
+        (ds.samples().to_vec(), ds.all_frames().unwrap())
+    };
+    assert_eq!(first(Algorithm::Naive), first(Algorithm::EwcSdRehearsal));
+    assert_ne!(first(Algorithm::Naive).0, first(Algorithm::Dagger).0);
+    let base = Dataset::open(&dataset_dir(&whole, Algorithm::Naive, 0)).unwrap();
+    assert_eq!(base.len(), 60);
+    assert!(base.samples().iter().all(|s| s.track == "short_curves"));
+
+    // Killed after one iteration, and mid-way through the second (a partial folder left
+    // behind), then resumed: the same results, bit for bit.
+    let killed = tmp("killed");
+    let once = RunOptions {
+        progress: &|_| {},
+        stop_after: Some(1),
+    };
+    let partial = run_experiment(&killed, &cfg, Mode::Fresh, &once).unwrap();
+    assert!(partial.iterations.iter().all(|i| i.iteration == 1));
+    let junk = killed.join("algorithms/naive/iter-02.partial/data");
+    std::fs::create_dir_all(&junk).unwrap();
+    std::fs::write(junk.join("labels.csv"), "half a file").unwrap();
+    let resumed = run_experiment(&killed, &cfg, Mode::Resume, &quiet()).unwrap();
+    assert_eq!(without_timing(&resumed), without_timing(&a));
+    assert!(!killed.join("algorithms/naive/iter-02.partial").exists());
+    // The file on disk says the same.
+    let on_disk: Results =
+        serde_json::from_str(&std::fs::read_to_string(killed.join("results.json")).unwrap())
+            .unwrap();
+    assert_eq!(without_timing(&on_disk), without_timing(&a));
+
+    // A fresh run never writes into a used folder.
+    let err = run_experiment(&whole, &cfg, Mode::Fresh, &quiet()).unwrap_err();
+    assert!(err.to_string().contains("not empty"), "{err}");
+    let _ = std::fs::remove_dir_all(&whole);
+    let _ = std::fs::remove_dir_all(&killed);
+}
+
+#[test]
+fn phase_two_collects_on_training_curves_like_the_test_failure() {
+    let cfg = ExperimentConfig::preset("tiny", &repo()).unwrap();
+    let tracks: Vec<NamedTrack> = cfg
+        .track_paths()
+        .iter()
+        .map(|p| NamedTrack {
+            stem: lanekeep_imitation::experiment::config::stem(p),
+            track: Track::load(p).unwrap(),
+            test: *p == cfg.tracks.test,
+        })
+        .collect();
+    // The model finished both training tracks and failed in the test track's sharp right.
+    let row = |t: &NamedTrack, finished: bool, end_s: f64| RunResult {
+        algorithm: Algorithm::EwcSd,
+        iteration: 1,
+        track: t.stem.clone(),
+        test_track: t.test,
+        run: 1,
+        seed: 1,
+        distance_m: end_s,
+        progress_m: end_s,
+        track_length_m: t.track.length(),
+        finished,
+        end: if finished { "finished" } else { "off_road" }.into(),
+        end_s_m: end_s,
+        end_x_m: 0.0,
+        end_y_m: 0.0,
+        duration_s: 1.0,
+        max_abs_lateral_m: 0.0,
+        mean_abs_lateral_m: 0.0,
+        takeovers: None,
+        takeover_s_m: Vec::new(),
+    };
+    let previous: Vec<RunResult> = tracks
+        .iter()
+        .map(|t| {
+            if t.test {
+                row(t, false, 70.0)
+            } else {
+                row(t, true, t.track.length())
+            }
+        })
+        .collect();
+    let dir = tmp("phase2");
+    let mut w = DatasetWriter::create(
+        &dir,
+        FrameShape {
+            width: 200,
+            height: 66,
+            channels: 3,
+        },
+    )
+    .unwrap();
+    let net = PilotNet::new(Architecture::default(), 3, &candle_core::Device::Cpu).unwrap();
+    let got = collect(
+        &cfg,
+        &tracks,
+        Algorithm::EwcSd,
+        2,
+        &net,
+        0.0,
+        &previous,
+        &mut w,
+        &|_, _| {},
+    )
+    .unwrap();
+    drop(w);
+    assert_eq!(got.phase, Phase::SimilarStretches);
+    assert!(got.samples > 0);
+    let ds = Dataset::open(&dir).unwrap();
+    // short_curves has the only right curve of the training tracks (radius 30 m, apex
+    // region s = 90-140 m); a leg starts lead_m before its apex and stops after_m past it.
+    for s in ds.samples() {
+        assert_eq!(s.track, "short_curves");
+        assert!(s.s_m > 90.0 - cfg.collection.lead_m - 1.0, "{}", s.s_m);
+        assert!(s.s_m < 150.0 + cfg.collection.after_m + 1.0, "{}", s.s_m);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn configs_name_the_file_and_the_field() {
+    let dir = tmp("cfg");
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("bad.toml");
+    std::fs::write(&p, "[tracks]\ntrain = []\ntest = \"x.toml\"\n").unwrap();
+    let e = ExperimentConfig::load(&p).unwrap_err().to_string();
+    assert!(e.contains("bad.toml") && e.contains("tracks.train"), "{e}");
+    std::fs::write(
+        &p,
+        "[tracks]\ntrain = [\"a.toml\"]\ntest = \"b.toml\"\n[ewc]\nlamda = 1\n",
+    )
+    .unwrap();
+    let e = ExperimentConfig::load(&p).unwrap_err().to_string();
+    assert!(e.contains("bad.toml") && e.contains("lamda"), "{e}");
+    std::fs::write(&p, "[tracks]\ntrain = [\"a.toml\"]\ntest = \"a.toml\"\n").unwrap();
+    let e = ExperimentConfig::load(&p).unwrap_err().to_string();
+    assert!(e.contains("share the file name"), "{e}");
+    let e = ExperimentConfig::preset("nope", &repo())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("quick") && e.contains("paper"), "{e}");
+    // The shipped presets are valid.
+    for (name, _) in lanekeep_imitation::experiment::PRESETS {
+        ExperimentConfig::preset(name, &repo()).unwrap();
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,0 +1,159 @@
+//! Line charts: figure 4.1 (mean test-track completion per iteration per algorithm) and
+//! the cost of each algorithm (training time and data kept per iteration). PNG or SVG by
+//! the output's extension, with labelled axes and a legend.
+
+use std::path::Path;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use crate::error::{ReportError, Result};
+use crate::fsutil::write_atomic;
+
+/// One line of a chart.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Series {
+    /// Legend text.
+    pub label: String,
+    /// (x, y) points, x ascending.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// A chart panel.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Panel {
+    /// Caption above the plot.
+    pub title: String,
+    /// X axis label.
+    pub x_label: String,
+    /// Y axis label.
+    pub y_label: String,
+    /// Fixed y range, or `None` to fit the data (from 0).
+    pub y_range: Option<(f64, f64)>,
+    /// The lines.
+    pub series: Vec<Series>,
+    /// Legend in the upper left corner (else the lower right).
+    pub legend_upper_left: bool,
+}
+
+const COLOURS: [RGBColor; 8] = [
+    RGBColor(228, 26, 28),
+    RGBColor(55, 126, 184),
+    RGBColor(77, 175, 74),
+    RGBColor(152, 78, 163),
+    RGBColor(255, 127, 0),
+    RGBColor(166, 86, 40),
+    RGBColor(247, 129, 191),
+    RGBColor(90, 90, 90),
+];
+
+fn draw_err(path: &Path, e: impl std::fmt::Display) -> ReportError {
+    ReportError::Draw {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+/// Writes `panels` side by side into `out` (`.png` or `.svg`), each `panel_w` x `h` px.
+pub fn write_chart(panels: &[Panel], panel_w: u32, h: u32, out: &Path) -> Result<()> {
+    crate::map::ensure_font();
+    let size = (panel_w * panels.len().max(1) as u32, h);
+    let ext = out
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    match ext.as_str() {
+        "png" => {
+            let mut buf = vec![0u8; (size.0 * size.1 * 3) as usize];
+            {
+                let root = BitMapBackend::with_buffer(&mut buf, size).into_drawing_area();
+                draw(&root, panels).map_err(|e| draw_err(out, e))?;
+                root.present().map_err(|e| draw_err(out, e))?;
+            }
+            let img = image::RgbImage::from_raw(size.0, size.1, buf)
+                .ok_or_else(|| draw_err(out, "image buffer has the wrong size"))?;
+            let mut png = Vec::new();
+            img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+                .map_err(|e| draw_err(out, e))?;
+            write_atomic(out, &png)
+        }
+        "svg" => {
+            let mut s = String::new();
+            {
+                let root = SVGBackend::with_string(&mut s, size).into_drawing_area();
+                draw(&root, panels).map_err(|e| draw_err(out, e))?;
+                root.present().map_err(|e| draw_err(out, e))?;
+            }
+            write_atomic(out, s.as_bytes())
+        }
+        _ => Err(ReportError::Format {
+            path: out.to_path_buf(),
+        }),
+    }
+}
+
+type DrawResult<DB> =
+    std::result::Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
+
+fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, panels: &[Panel]) -> DrawResult<DB> {
+    root.fill(&WHITE)?;
+    let areas = root.split_evenly((1, panels.len().max(1)));
+    for (area, p) in areas.iter().zip(panels) {
+        let xs = p.series.iter().flat_map(|s| s.points.iter().map(|q| q.0));
+        let x_max = xs.fold(1.0f64, f64::max);
+        let (y0, y1) = p.y_range.unwrap_or_else(|| {
+            let m = p
+                .series
+                .iter()
+                .flat_map(|s| s.points.iter().map(|q| q.1))
+                .filter(|v| v.is_finite())
+                .fold(0.0f64, f64::max);
+            (0.0, if m > 0.0 { m * 1.1 } else { 1.0 })
+        });
+        let mut chart = ChartBuilder::on(area)
+            .caption(&p.title, (crate::map::FONT, 20))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d(-0.2f64..x_max + 0.2, y0..y1)?;
+        chart
+            .configure_mesh()
+            .x_desc(&p.x_label)
+            .y_desc(&p.y_label)
+            .x_labels((x_max as usize + 1).min(12))
+            .x_label_formatter(&|v| {
+                if (v - v.round()).abs() < 1e-6 {
+                    format!("{v:.0}")
+                } else {
+                    String::new()
+                }
+            })
+            .label_style((crate::map::FONT, 14))
+            .draw()?;
+        for (k, s) in p.series.iter().enumerate() {
+            let c = COLOURS[k % COLOURS.len()];
+            // Offset overlapping markers slightly so every algorithm stays visible.
+            let dx = (k as f64 - p.series.len() as f64 / 2.0) * 0.03;
+            let pts: Vec<(f64, f64)> = s.points.iter().map(|&(x, y)| (x + dx, y)).collect();
+            chart
+                .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))?
+                .label(s.label.clone())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(3))
+                });
+            chart.draw_series(pts.iter().map(|&q| Circle::new(q, 4, c.filled())))?;
+        }
+        chart
+            .configure_series_labels()
+            .position(if p.legend_upper_left {
+                SeriesLabelPosition::UpperLeft
+            } else {
+                SeriesLabelPosition::LowerRight
+            })
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font((crate::map::FONT, 14))
+            .draw()?;
+    }
+    Ok(())
+}
