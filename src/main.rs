@@ -106,6 +106,19 @@ fn quiet_mesa_device_select() {
     }
 }
 
+/// Mesa's software rasterizers split every draw over their own threads (one per core).
+/// Where runs already go in parallel, one per core, those threads only compete with them:
+/// an evaluation round measured 158x real time with `LP_NUM_THREADS=0` (rasterize in the
+/// calling thread) against 145x without (`lanekeep bench loop`). A user's setting wins.
+#[allow(unsafe_code)]
+fn rasterize_in_the_calling_thread() {
+    if std::env::var_os("LP_NUM_THREADS").is_none() {
+        // SAFETY: called from `main` right after parsing the arguments, before any other
+        // thread exists.
+        unsafe { std::env::set_var("LP_NUM_THREADS", "0") };
+    }
+}
+
 /// Which driver steers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum DriverKind {
@@ -118,6 +131,12 @@ pub enum DriverKind {
 fn main() -> ExitCode {
     quiet_mesa_device_select();
     let cli = Cli::parse();
+    if matches!(
+        cli.command,
+        Command::Experiment(_) | Command::Drive(_) | Command::Bench(BenchCommand::Loop(_))
+    ) {
+        rasterize_in_the_calling_thread();
+    }
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(&cli.log));
     tracing_subscriber::fmt()

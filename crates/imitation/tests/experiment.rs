@@ -119,6 +119,29 @@ fn every_algorithm_iterates_never_on_the_test_track_and_resume_equals_uninterrup
     };
     assert_eq!(first(Algorithm::Naive), first(Algorithm::EwcSdRehearsal));
     assert_ne!(first(Algorithm::Naive).0, first(Algorithm::Dagger).0);
+    // DAgger keeps frames at a stride that spreads its budget over the failing tracks.
+    let dagger = Dataset::open(&dataset_dir(&whole, Algorithm::Dagger, 1)).unwrap();
+    let first_run: Vec<u64> = dagger
+        .samples()
+        .iter()
+        .filter(|s| s.run == 1)
+        .map(|s| s.decision)
+        .collect();
+    let gaps: Vec<u64> = first_run.windows(2).map(|w| w[1] - w[0]).collect();
+    assert!(
+        gaps[0] > 1 && gaps.iter().all(|&g| g == gaps[0]),
+        "{first_run:?}"
+    );
+    let (lo, hi) = dagger
+        .samples()
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), s| {
+            (a.min(s.s_m), b.max(s.s_m))
+        });
+    assert!(
+        hi - lo > 100.0,
+        "DAgger's data spans only {lo:.0}-{hi:.0} m"
+    );
     let base = Dataset::open(&dataset_dir(&whole, Algorithm::Naive, 0)).unwrap();
     assert_eq!(base.len(), 60);
     assert!(base.samples().iter().all(|s| s.track == "short_curves"));

@@ -10,7 +10,8 @@
 //!   geometry is looked at; it is never driven for data.
 //!
 //! DAgger collects the same way but drives a beta-mixture of expert and policy (the
-//! safety rule still steps in, so runs cover whole tracks) and keeps every frame.
+//! safety rule still steps in, so runs cover whole tracks) and keeps frames at a stride
+//! that spreads its budget over the route, whoever steered.
 
 use lanekeep_policy::PilotNet;
 use lanekeep_sim::{Driver, Mixture, PurePursuit, seed};
@@ -131,6 +132,16 @@ pub fn collect(
     let (phase, legs) = plan_legs(cfg, tracks, previous)
         .ok_or_else(|| ImitationError::Config("nothing to collect: every run finished".into()))?;
     let c = &cfg.collection;
+    // DAgger keeps every k-th frame, k chosen so that the budget spreads over one pass of
+    // all legs (keeping every frame would spend it on the first few hundred metres).
+    let stride = {
+        let metres: f64 = legs
+            .iter()
+            .map(|l| l.stop_s.unwrap_or(tracks[l.track].track.length()) - l.start_s)
+            .sum();
+        let decisions = metres / (cfg.sim.speed_mps() / f64::from(cfg.sim.decision_hz));
+        ((decisions / c.budget as f64).floor() as u64).max(1)
+    };
     let mut out = Collected {
         phase,
         samples: 0,
@@ -180,6 +191,7 @@ pub fn collect(
                     r,
                     perturbed(mix, &leg, cfg, run_seed),
                     &plan,
+                    stride,
                     writer,
                 )
             } else {
@@ -225,7 +237,9 @@ fn perturbed<D: Driver>(d: D, leg: &Leg, cfg: &ExperimentConfig, run_seed: u64) 
 
 /// DAgger's collection run: the beta-mixture of expert and policy drives, under the same
 /// safety rule as the others (so a run covers the whole track instead of ending at the
-/// first mistake), and every frame is kept with the expert's label.
+/// first mistake), and every `stride`-th frame is kept with the expert's label, whoever
+/// steered.
+#[allow(clippy::too_many_arguments)]
 fn collect_mixture(
     cfg: &ExperimentConfig,
     nt: &NamedTrack,
@@ -233,6 +247,7 @@ fn collect_mixture(
     renderer: &mut lanekeep_render::Renderer,
     mut driver: Perturbed<Mixture<PurePursuit, PolicyDriver<'_>>>,
     plan: &CollectPlan,
+    stride: u64,
     writer: &mut DatasetWriter,
 ) -> Result<(u64, f64)> {
     let mut added = 0u64;
@@ -247,6 +262,9 @@ fn collect_mixture(
         |obs, input, s| {
             if added >= plan.budget || plan.stop_s.is_some_and(|stop| obs.frenet.s > stop) {
                 return Ok(false);
+            }
+            if obs.decision % stride != 0 {
+                return Ok(true);
             }
             let f = &obs.frenet;
             // The mixture's expert and the supervisor's compute the same command.

@@ -2,14 +2,17 @@
 //!
 //! One base model (behaviour cloning on the expert's demonstrations from training track
 //! 1), then for every algorithm up to N iterations of: collect new data with the previous
-//! model at the wheel ([`collect`]), train ([`runner`]: naive fine-tuning, SafeDAGGER's and
-//! DAgger's retraining on all data, EWC-SD's penalty, rehearsal), and the evaluation round
+//! model at the wheel ([`collect`]), train (naive fine-tuning on the new data, SafeDAGGER's
+//! and DAgger's retraining on all data, EWC-SD's penalty on the new data, rehearsal with a
+//! reservoir; see [`config::Algorithm`]), and the evaluation round
 //! ([`workers::evaluate`]: each track driven `runs` times, plus the takeovers needed).
 //! Results land in `results.json` ([`results`]); the layout of the folder and how resuming
 //! works are described in [`runner`].
 
+mod base;
 pub mod collect;
 pub mod config;
+mod iteration;
 pub mod results;
 pub mod runner;
 pub mod workers;

@@ -1,0 +1,148 @@
+//! The base model: the expert's demonstrations, behaviour cloning, the base task's Fisher
+//! and the evaluation of iteration 0, shared by every algorithm.
+
+use std::time::Instant;
+
+use candle_core::Device;
+use lanekeep_policy::{
+    Architecture, Ewc, EwcMode, Examples, PilotNet, TrainConfig, diagonal_fisher, save_checkpoint,
+    train,
+};
+use lanekeep_sim::seed;
+
+use super::iteration::{examples_of, fisher_split};
+use super::results::{BaseResult, RunResult};
+use super::runner::{Ctx, Progress, Stage, finished_summary, io, read_json, remove_dir};
+use super::workers::{evaluate, with_renderer, write_trajectories};
+use crate::dataset::{Dataset, DatasetWriter, FrameShape};
+use crate::error::Result;
+use crate::fsutil::write_json_atomic;
+use crate::record::{RecordPlan, record_expert};
+
+/// The base model's saved state.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub(super) struct BaseState {
+    pub(super) result: BaseResult,
+    pub(super) runs: Vec<RunResult>,
+}
+
+/// Loads the base model's state, or builds it: records, trains, consolidates, evaluates.
+pub(super) fn ensure_base(ctx: &Ctx<'_>) -> Result<BaseState> {
+    let cfg = ctx.cfg;
+    let bdir = ctx.dir.join("base");
+    let state_path = bdir.join("state.json");
+    if state_path.is_file() {
+        return read_json(&state_path);
+    }
+    remove_dir(&bdir)?;
+    std::fs::create_dir_all(&bdir).map_err(io(&bdir))?;
+    let data_dir = bdir.join("data");
+    let t0 = Instant::now();
+    let bt = ctx
+        .train_tracks()
+        .nth(cfg.base.track)
+        .expect("validated index");
+    let mut writer = DatasetWriter::create(
+        &data_dir,
+        FrameShape {
+            width: 200,
+            height: 66,
+            channels: 3,
+        },
+    )?;
+    let plan = RecordPlan {
+        samples: cfg.base.samples,
+        seed: seed::derive(cfg.seed, "base/record"),
+        iteration: 0,
+        track_name: bt.stem.clone(),
+        max_runs: 50,
+    };
+    with_renderer(&bt.track, &cfg.camera, cfg.backend, |r| {
+        record_expert(&bt.track, &cfg.sim, r, &mut writer, &plan, |n| {
+            ctx.stage(None, 0, Stage::Record, n, cfg.base.samples)
+        })
+    })?;
+    drop(writer);
+    let record_s = t0.elapsed().as_secs_f64();
+
+    let ds = Dataset::open(&data_dir)?;
+    let (frames, labels) = examples_of(&ds, None)?;
+    let net = PilotNet::new(
+        Architecture::default(),
+        seed::derive(cfg.seed, "base/init"),
+        &Device::Cpu,
+    )?;
+    let epochs = cfg.base.epochs.unwrap_or(cfg.train.epochs);
+    let tcfg = TrainConfig {
+        epochs,
+        seed: seed::derive(cfg.seed, "base/train"),
+        ..cfg.train
+    };
+    let report = train(
+        &net,
+        &Examples {
+            frames: &frames,
+            labels: &labels,
+        },
+        &tcfg,
+        None,
+        |s, n| ctx.stage(None, 0, Stage::Train, s as u64, n as u64),
+    )?;
+    let mut fisher_s = 0.0;
+    let ewc = if cfg.algorithms.iter().any(|a| a.uses_ewc()) {
+        let t = Instant::now();
+        let (idx, _) = fisher_split(
+            ds.len(),
+            cfg.ewc.fisher_samples,
+            seed::derive(cfg.seed, "base/fisher"),
+        );
+        let (f, l) = examples_of(&ds, Some(&idx))?;
+        ctx.stage(None, 0, Stage::Fisher, 0, 1);
+        let fisher = diagonal_fisher(&net, &f, &l, cfg.ewc.fisher)?;
+        let mut e = Ewc::new(cfg.ewc.lambda, EwcMode::PerTask)?;
+        e.consolidate(&net, fisher)?;
+        fisher_s = t.elapsed().as_secs_f64();
+        Some(e)
+    } else {
+        None
+    };
+    save_checkpoint(
+        &bdir.join("model"),
+        &net,
+        ewc.as_ref(),
+        serde_json::json!({"experiment": cfg.name, "iteration": 0, "samples": ds.len(),
+            "epochs": epochs, "seed": cfg.seed}),
+    )?;
+    let t = Instant::now();
+    let evals = evaluate(cfg, &ctx.tracks, &net, cfg.algorithms[0], 0, &|d, n| {
+        ctx.stage(None, 0, Stage::Evaluate, d, n)
+    })?;
+    write_trajectories(&bdir.join("eval"), &evals)?;
+    let eval_s = t.elapsed().as_secs_f64();
+    let state = BaseState {
+        result: BaseResult {
+            samples: ds.len() as u64,
+            epochs,
+            validation_mse: report.validation_mse.last().copied().unwrap_or(f64::NAN),
+            train_s: report.seconds,
+            record_s,
+            fisher_s,
+            eval_s,
+        },
+        runs: evals.into_iter().map(|e| e.result).collect(),
+    };
+    write_json_atomic(&state_path, &state)?;
+    let summary = finished_summary(&ctx.tracks, &state.runs);
+    ctx.log(&format!(
+        "base: {} samples, {epochs} epochs, val MSE {:.5}; record {record_s:.1} s, train {:.1} s, \
+         Fisher {fisher_s:.1} s, eval {eval_s:.1} s; {summary}",
+        state.result.samples, state.result.validation_mse, state.result.train_s
+    ));
+    ctx.progress(Progress::Done {
+        algorithm: None,
+        iteration: 0,
+        summary,
+        stopped: false,
+    });
+    Ok(state)
+}
