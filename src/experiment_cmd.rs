@@ -12,16 +12,7 @@ use lanekeep_imitation::experiment::{
 
 use crate::output::print_out;
 
-/// Runs the thesis's experiment: a base model from expert demonstrations, then for every
-/// algorithm (naive, SafeDAGGER, EWC-SD, EWC-SD + rehearsal, DAgger, EWC-SD with online
-/// EWC) up to N iterations of collecting data with the expert stepping in, retraining, and
-/// the evaluation round (each track driven several times, distance and takeovers).
-///
-/// With no arguments it runs the `quick` preset (about 10 minutes on two cores) into a
-/// fresh folder under runs/. Everything lands in the folder: config.toml (the resolved
-/// config), results.json, log.txt, the base model and each iteration's data, model and
-/// evaluation trajectories. State is saved after every iteration: `--resume DIR` continues
-/// a killed run and ends exactly as an uninterrupted one would.
+/// Arguments of `lanekeep experiment` (its help text is on the subcommand in main.rs).
 #[derive(Debug, clap::Args)]
 pub struct ExperimentArgs {
     /// A shipped preset: quick (about 10 minutes), paper (the thesis's protocol), tiny
@@ -148,10 +139,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     Ok(())
 }
 
-/// Writes the report of an experiment folder: the thesis's tables 4.1-4.6 (Markdown and
-/// CSV), figure 4.1 and the cost plot (PNG and SVG), maps of the evaluation runs with
-/// failures and takeovers, and summary.md, all into DIR/report/. Works on a finished or a
-/// partial experiment (iterations not run are N/A).
+/// Arguments of `lanekeep report`.
 #[derive(Debug, clap::Args)]
 pub struct ReportArgs {
     /// The experiment folder (holds results.json).

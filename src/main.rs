@@ -35,8 +35,23 @@ enum Command {
     #[command(subcommand)]
     Track(TrackCommand),
     /// Run the thesis's experiment end to end (default: the quick preset into runs/).
+    ///
+    /// A base model from expert demonstrations, then for every algorithm (naive, SafeDAGGER,
+    /// EWC-SD, EWC-SD + rehearsal, DAgger, EWC-SD with online EWC) up to N iterations of
+    /// collecting data with the expert stepping in, retraining, and the evaluation round
+    /// (each track driven several times: distance, finished, takeovers).
+    ///
+    /// Everything lands in the output folder: config.toml (the resolved config),
+    /// results.json, log.txt, the base model and each iteration's data, model and
+    /// evaluation trajectories, and report/ (tables, figure 4.1, maps, summary.md). State is
+    /// saved after every iteration: --resume DIR continues a killed run and ends exactly as
+    /// an uninterrupted one would. Results do not depend on --jobs.
     Experiment(experiment_cmd::ExperimentArgs),
     /// Write an experiment's report (tables 4.1-4.6, figure 4.1, cost, maps, summary.md).
+    ///
+    /// Reads DIR/results.json (and DIR/config.toml and the evaluation trajectories for the
+    /// maps) and writes DIR/report/. Works on a finished or a partial experiment: the
+    /// iterations an algorithm did not run are N/A.
     Report(experiment_cmd::ReportArgs),
     /// Drive tracks with a driver and report distance driven per run (the thesis's table).
     Drive(drive::DriveArgs),

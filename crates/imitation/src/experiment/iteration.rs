@@ -126,11 +126,17 @@ pub(super) fn run_iteration(
     // The training set.
     let uses_ewc = a.uses_ewc();
     let (fisher_idx, train_idx) = if uses_ewc {
-        fisher_split(
-            new.len(),
-            cfg.ewc.fisher_samples,
-            seed::derive(cfg.seed, &label("fisher")),
-        )
+        // A short collection (max_runs spent before the budget) still leaves half to train on.
+        let n = cfg.ewc.fisher_samples.min(new.len() / 2).max(1);
+        if n < cfg.ewc.fisher_samples {
+            tracing::warn!(
+                algorithm = a.as_str(),
+                iteration = i,
+                samples = new.len(),
+                "only {n} examples set aside for the Fisher"
+            );
+        }
+        fisher_split(new.len(), n, seed::derive(cfg.seed, &label("fisher")))
     } else {
         (Vec::new(), (0..new.len()).collect())
     };
