@@ -138,6 +138,32 @@ pub struct CollectPlan {
     pub stop_s: Option<f64>,
 }
 
+impl CollectPlan {
+    /// The provenance of a sample kept at `obs`, labelled with the expert's command.
+    pub fn sample(
+        &self,
+        obs: &Observation<'_>,
+        s: &Supervised,
+        driver: crate::dataset::Controller,
+        seed: u64,
+    ) -> crate::dataset::SampleMeta {
+        let f = &obs.frenet;
+        crate::dataset::SampleMeta {
+            steering: s.expert_cmd,
+            iteration: self.iteration,
+            track: self.track_name.clone(),
+            run: self.run,
+            decision: obs.decision,
+            s_m: f.s,
+            lateral_m: f.lateral_offset,
+            heading_error_rad: f.heading_error,
+            driver,
+            safe: s.verdict.safe,
+            seed,
+        }
+    }
+}
+
 /// SafeDAgger's collection: drives `policy` under the safety rule and keeps the frames
 /// where the expert is in control plus each frame that triggered a takeover, labelled with
 /// the expert's command. Returns the run and how many samples it added.
@@ -152,7 +178,7 @@ pub fn collect_supervised(
     plan: &CollectPlan,
     writer: &mut crate::dataset::DatasetWriter,
 ) -> Result<(SupervisedRun, u64)> {
-    use crate::dataset::{Controller, SampleMeta};
+    use crate::dataset::Controller;
     let mut added = 0u64;
     let run = drive_supervised_from(
         track,
@@ -167,28 +193,13 @@ pub fn collect_supervised(
                 return Ok(false);
             }
             if s.verdict.control == InControl::Expert {
-                let f = &obs.frenet;
-                writer.push(
-                    &input.rgb,
-                    &SampleMeta {
-                        steering: s.expert_cmd,
-                        iteration: plan.iteration,
-                        track: plan.track_name.clone(),
-                        run: plan.run,
-                        decision: obs.decision,
-                        s_m: f.s,
-                        lateral_m: f.lateral_offset,
-                        heading_error_rad: f.heading_error,
-                        // The trigger frame was driven by the policy; the rest by the expert.
-                        driver: if s.verdict.takeover.is_some() {
-                            Controller::Policy
-                        } else {
-                            Controller::Expert
-                        },
-                        safe: s.verdict.safe,
-                        seed,
-                    },
-                )?;
+                // The trigger frame was driven by the policy; the rest by the expert.
+                let driver = if s.verdict.takeover.is_some() {
+                    Controller::Policy
+                } else {
+                    Controller::Expert
+                };
+                writer.push(&input.rgb, &plan.sample(obs, s, driver, seed))?;
                 added += 1;
             }
             Ok(true)

@@ -219,15 +219,7 @@ fn phase_two_collects_on_training_curves_like_the_test_failure() {
         })
         .collect();
     let dir = tmp("phase2");
-    let mut w = DatasetWriter::create(
-        &dir,
-        FrameShape {
-            width: 200,
-            height: 66,
-            channels: 3,
-        },
-    )
-    .unwrap();
+    let mut w = DatasetWriter::create(&dir, FrameShape::MODEL_INPUT).unwrap();
     let net = PilotNet::new(Architecture::default(), 3, &candle_core::Device::Cpu).unwrap();
     let got = collect(
         &cfg,

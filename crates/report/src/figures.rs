@@ -7,8 +7,7 @@ use std::path::Path;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::error::{ReportError, Result};
-use crate::fsutil::write_atomic;
+use crate::error::Result;
 
 /// One line of a chart.
 #[derive(Debug, Clone, PartialEq)]
@@ -47,49 +46,11 @@ const COLOURS: [RGBColor; 8] = [
     RGBColor(90, 90, 90),
 ];
 
-fn draw_err(path: &Path, e: impl std::fmt::Display) -> ReportError {
-    ReportError::Draw {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    }
-}
-
 /// Writes `panels` side by side into `out` (`.png` or `.svg`), each `panel_w` x `h` px.
 pub fn write_chart(panels: &[Panel], panel_w: u32, h: u32, out: &Path) -> Result<()> {
     crate::map::ensure_font();
     let size = (panel_w * panels.len().max(1) as u32, h);
-    let ext = out
-        .extension()
-        .map(|e| e.to_string_lossy().to_ascii_lowercase())
-        .unwrap_or_default();
-    match ext.as_str() {
-        "png" => {
-            let mut buf = vec![0u8; (size.0 * size.1 * 3) as usize];
-            {
-                let root = BitMapBackend::with_buffer(&mut buf, size).into_drawing_area();
-                draw(&root, panels).map_err(|e| draw_err(out, e))?;
-                root.present().map_err(|e| draw_err(out, e))?;
-            }
-            let img = image::RgbImage::from_raw(size.0, size.1, buf)
-                .ok_or_else(|| draw_err(out, "image buffer has the wrong size"))?;
-            let mut png = Vec::new();
-            img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-                .map_err(|e| draw_err(out, e))?;
-            write_atomic(out, &png)
-        }
-        "svg" => {
-            let mut s = String::new();
-            {
-                let root = SVGBackend::with_string(&mut s, size).into_drawing_area();
-                draw(&root, panels).map_err(|e| draw_err(out, e))?;
-                root.present().map_err(|e| draw_err(out, e))?;
-            }
-            write_atomic(out, s.as_bytes())
-        }
-        _ => Err(ReportError::Format {
-            path: out.to_path_buf(),
-        }),
-    }
+    write_canvas!(out, size, |root| draw(&root, panels))
 }
 
 type DrawResult<DB> =

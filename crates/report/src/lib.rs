@@ -11,6 +11,8 @@
 //! Every file is written atomically ([`write_atomic`]), so a crash never leaves a
 //! half-written file in place of a good one.
 
+#[macro_use]
+mod canvas;
 pub mod error;
 pub mod experiment;
 pub mod figures;

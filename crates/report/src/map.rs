@@ -7,8 +7,7 @@ use lanekeep_track::Track;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::error::{ReportError, Result};
-use crate::fsutil::write_atomic;
+use crate::error::Result;
 
 /// One driven path to draw over the track.
 #[derive(Debug, Clone, PartialEq)]
@@ -104,50 +103,12 @@ fn layout(track: &Track, width: u32, legend_rows: usize) -> (View, u32) {
     )
 }
 
-fn draw_err(path: &Path, e: impl std::fmt::Display) -> ReportError {
-    ReportError::Draw {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    }
-}
-
 /// Draws `track` with `paths` and writes it to `out` (`.png` or `.svg`), atomically.
 pub fn write_map(track: &Track, paths: &[MapPath], opts: &MapOptions, out: &Path) -> Result<()> {
     ensure_font();
     let (view, height) = layout(track, opts.width_px.max(200), paths.len());
     let size = (opts.width_px.max(200), height);
-    let ext = out
-        .extension()
-        .map(|e| e.to_string_lossy().to_ascii_lowercase())
-        .unwrap_or_default();
-    match ext.as_str() {
-        "png" => {
-            let mut buf = vec![0u8; (size.0 * size.1 * 3) as usize];
-            {
-                let root = BitMapBackend::with_buffer(&mut buf, size).into_drawing_area();
-                draw(&root, track, paths, opts, &view).map_err(|e| draw_err(out, e))?;
-                root.present().map_err(|e| draw_err(out, e))?;
-            }
-            let img = image::RgbImage::from_raw(size.0, size.1, buf)
-                .ok_or_else(|| draw_err(out, "image buffer has the wrong size"))?;
-            let mut png = Vec::new();
-            img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-                .map_err(|e| draw_err(out, e))?;
-            write_atomic(out, &png)
-        }
-        "svg" => {
-            let mut s = String::new();
-            {
-                let root = SVGBackend::with_string(&mut s, size).into_drawing_area();
-                draw(&root, track, paths, opts, &view).map_err(|e| draw_err(out, e))?;
-                root.present().map_err(|e| draw_err(out, e))?;
-            }
-            write_atomic(out, s.as_bytes())
-        }
-        _ => Err(ReportError::Format {
-            path: out.to_path_buf(),
-        }),
-    }
+    write_canvas!(out, size, |root| draw(&root, track, paths, opts, &view))
 }
 
 type DrawResult<DB> =

@@ -94,6 +94,13 @@ pub struct FrameShape {
 }
 
 impl FrameShape {
+    /// The policy's 200x66 RGB input.
+    pub const MODEL_INPUT: FrameShape = FrameShape {
+        width: 200,
+        height: 66,
+        channels: 3,
+    };
+
     /// Bytes per frame.
     pub fn bytes(&self) -> usize {
         (self.width * self.height * self.channels) as usize

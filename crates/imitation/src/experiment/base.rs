@@ -5,8 +5,7 @@ use std::time::Instant;
 
 use candle_core::Device;
 use lanekeep_policy::{
-    Architecture, Ewc, EwcMode, Examples, PilotNet, TrainConfig, diagonal_fisher, save_checkpoint,
-    train,
+    Architecture, Ewc, EwcMode, Examples, PilotNet, diagonal_fisher, save_checkpoint,
 };
 use lanekeep_sim::seed;
 
@@ -42,14 +41,7 @@ pub(super) fn ensure_base(ctx: &Ctx<'_>) -> Result<BaseState> {
         .train_tracks()
         .nth(cfg.base.track)
         .expect("validated index");
-    let mut writer = DatasetWriter::create(
-        &data_dir,
-        FrameShape {
-            width: 200,
-            height: 66,
-            channels: 3,
-        },
-    )?;
+    let mut writer = DatasetWriter::create(&data_dir, FrameShape::MODEL_INPUT)?;
     let plan = RecordPlan {
         samples: cfg.base.samples,
         seed: seed::derive(cfg.seed, "base/record"),
@@ -73,20 +65,16 @@ pub(super) fn ensure_base(ctx: &Ctx<'_>) -> Result<BaseState> {
         &Device::Cpu,
     )?;
     let epochs = cfg.base.epochs.unwrap_or(cfg.train.epochs);
-    let tcfg = TrainConfig {
-        epochs,
-        seed: seed::derive(cfg.seed, "base/train"),
-        ..cfg.train
-    };
-    let report = train(
+    let report = ctx.train(
         &net,
         &Examples {
             frames: &frames,
             labels: &labels,
         },
-        &tcfg,
+        epochs,
+        "base/train",
         None,
-        |s, n| ctx.stage(None, 0, Stage::Train, s as u64, n as u64),
+        (None, 0),
     )?;
     let mut fisher_s = 0.0;
     let ewc = if cfg.algorithms.iter().any(|a| a.uses_ewc()) {

@@ -19,7 +19,7 @@ use lanekeep_sim::{Driver, Mixture, PurePursuit, seed};
 use super::config::{Algorithm, ExperimentConfig};
 use super::results::{Phase, RunResult};
 use super::workers::{NamedTrack, with_renderer};
-use crate::dataset::{Controller, DatasetWriter, SampleMeta};
+use crate::dataset::{Controller, DatasetWriter};
 use crate::error::{ImitationError, Result};
 use crate::phase2::{Perturbed, similar_stretches};
 use crate::safety::InControl;
@@ -266,30 +266,15 @@ fn collect_mixture(
             if obs.decision % stride != 0 {
                 return Ok(true);
             }
-            let f = &obs.frenet;
             // The mixture's expert and the supervisor's compute the same command.
             let expert_steered =
                 s.verdict.control == InControl::Expert || s.policy_cmd == s.expert_cmd;
-            writer.push(
-                &input.rgb,
-                &SampleMeta {
-                    steering: s.expert_cmd,
-                    iteration: plan.iteration,
-                    track: plan.track_name.clone(),
-                    run: plan.run,
-                    decision: obs.decision,
-                    s_m: f.s,
-                    lateral_m: f.lateral_offset,
-                    heading_error_rad: f.heading_error,
-                    driver: if expert_steered {
-                        Controller::Expert
-                    } else {
-                        Controller::Policy
-                    },
-                    safe: s.verdict.safe,
-                    seed: run_seed,
-                },
-            )?;
+            let driver = if expert_steered {
+                Controller::Expert
+            } else {
+                Controller::Policy
+            };
+            writer.push(&input.rgb, &plan.sample(obs, s, driver, run_seed))?;
             added += 1;
             Ok(true)
         },

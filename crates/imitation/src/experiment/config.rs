@@ -500,6 +500,12 @@ impl ExperimentConfig {
         self.safety.validate()?;
         self.sim.validate().map_err(|e| format!("sim: {e}"))?;
         self.camera.validate().map_err(|e| format!("camera: {e}"))?;
+        let (w, h) = (self.camera.input_width, self.camera.input_height);
+        if (w, h) != (200, 66) {
+            return Err(format!(
+                "camera.input_width x input_height is {w}x{h}, but the policy takes 200x66"
+            ));
+        }
         Ok(())
     }
 

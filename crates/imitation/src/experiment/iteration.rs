@@ -8,8 +8,8 @@ use std::time::Instant;
 
 use candle_core::Device;
 use lanekeep_policy::{
-    Ewc, EwcMode, Examples, FRAME_BYTES, PilotNet, Reservoir, TrainConfig, diagonal_fisher,
-    evaluate_mse, load_checkpoint, save_checkpoint, train,
+    Ewc, EwcMode, Examples, FRAME_BYTES, PilotNet, Reservoir, diagonal_fisher, evaluate_mse,
+    load_checkpoint, save_checkpoint,
 };
 use lanekeep_sim::seed;
 use rand::SeedableRng;
@@ -89,14 +89,7 @@ pub(super) fn run_iteration(
     // Collect.
     let t = Instant::now();
     let data_dir = work.join("data");
-    let mut writer = DatasetWriter::create(
-        &data_dir,
-        FrameShape {
-            width: 200,
-            height: 66,
-            channels: 3,
-        },
-    )?;
+    let mut writer = DatasetWriter::create(&data_dir, FrameShape::MODEL_INPUT)?;
     let collected = collect(
         cfg,
         &ctx.tracks,
@@ -200,20 +193,16 @@ pub(super) fn run_iteration(
     } else {
         cfg.train.epochs
     };
-    let tcfg = TrainConfig {
-        epochs,
-        seed: seed::derive(cfg.seed, &label("train")),
-        ..cfg.train
-    };
-    let report = train(
+    let report = ctx.train(
         &net,
         &Examples {
             frames: &frames,
             labels: &labels,
         },
-        &tcfg,
+        epochs,
+        &label("train"),
         ewc.as_ref(),
-        |s, n| ctx.stage(Some(a), i, Stage::Train, s as u64, n as u64),
+        (Some(a), i),
     )?;
     drop(frames);
 

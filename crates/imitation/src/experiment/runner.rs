@@ -209,6 +209,28 @@ impl Ctx<'_> {
         }
     }
 
+    /// Trains `net` on `data` for `epochs` under `ewc`, the config's other training
+    /// settings and a seed drawn from the stream `label`, reporting progress for
+    /// (`algorithm`, `iteration`).
+    pub(super) fn train(
+        &self,
+        net: &lanekeep_policy::PilotNet,
+        data: &lanekeep_policy::Examples<'_>,
+        epochs: usize,
+        label: &str,
+        ewc: Option<&lanekeep_policy::Ewc>,
+        (algorithm, iteration): (Option<Algorithm>, u32),
+    ) -> Result<lanekeep_policy::TrainReport> {
+        let tcfg = lanekeep_policy::TrainConfig {
+            epochs,
+            seed: lanekeep_sim::seed::derive(self.cfg.seed, label),
+            ..self.cfg.train
+        };
+        Ok(lanekeep_policy::train(net, data, &tcfg, ewc, |s, n| {
+            self.stage(algorithm, iteration, Stage::Train, s as u64, n as u64)
+        })?)
+    }
+
     pub(super) fn train_tracks(&self) -> impl Iterator<Item = &NamedTrack> {
         self.tracks.iter().filter(|t| !t.test)
     }
