@@ -9,6 +9,8 @@
 //! - [`record`]: the expert's demonstrations (the thesis's initial 901 frames).
 //! - [`safety`]: who drives: the rule by which the expert takes over from the policy and
 //!   hands back (lane offset, heading error, SafeDAgger's disagreement for k frames).
+//! - [`classifier`]: the original SafeDAgger's learned safety policy, an alternative to
+//!   the rule's disagreement criterion.
 //! - [`phase2`]: training-track stretches that resemble a test-track failure, and seeded
 //!   steering perturbations that provoke the expert's interventions there.
 //! - [`supervise`]: the policy at the wheel under that rule, with a camera, counting
@@ -17,6 +19,7 @@
 //!   evaluation per algorithm, resumable state and `results.json`.
 
 pub mod camera_loop;
+pub mod classifier;
 pub mod dataset;
 pub mod error;
 pub mod experiment;
@@ -27,6 +30,7 @@ pub mod safety;
 pub mod supervise;
 
 pub use camera_loop::{camera_pose, drive_with_camera, drive_with_camera_from};
+pub use classifier::{SafetyClassifier, safety_targets, train_classifier};
 pub use dataset::{Controller, Dataset, DatasetWriter, FrameShape, Manifest, SampleMeta};
 pub use error::{ImitationError, Result};
 pub use phase2::{Perturbed, Stretch, curvature_near, similar_stretches};

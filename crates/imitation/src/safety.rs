@@ -100,6 +100,9 @@ pub enum Trigger {
     Heading,
     /// The policy disagreed with the expert for `k` decisions.
     Disagreement,
+    /// The safety classifier predicted disagreement for `k` decisions (SafeDAgger's
+    /// learned safety policy, instead of asking the expert).
+    Classifier,
 }
 
 /// The outcome of one decision.
@@ -148,18 +151,36 @@ impl SafetyRule {
 
     /// Decides who steers at this decision, given where the car is and both commands.
     pub fn decide(&mut self, f: &Frenet, policy_cmd: f64, expert_cmd: f64) -> Verdict {
+        self.decide_with(f, policy_cmd, expert_cmd, None)
+    }
+
+    /// [`SafetyRule::decide`] with the disagreement criterion taken from a safety
+    /// classifier's prediction when `predicted_unsafe` is given (the lane and heading
+    /// limits apply either way; `safe` in the verdict is still the true agreement).
+    pub fn decide_with(
+        &mut self,
+        f: &Frenet,
+        policy_cmd: f64,
+        expert_cmd: f64,
+        predicted_unsafe: Option<bool>,
+    ) -> Verdict {
         let c = &self.cfg;
         let safe = (policy_cmd - expert_cmd).abs() <= c.tau;
+        let flagged = predicted_unsafe.unwrap_or(!safe);
         let heading_deg = f.heading_error.to_degrees().abs();
         match self.control {
             InControl::Policy => {
-                self.disagreeing = if safe { 0 } else { self.disagreeing + 1 };
+                self.disagreeing = if flagged { self.disagreeing + 1 } else { 0 };
                 let trigger = if f.lateral_offset.abs() > c.max_lateral_m {
                     Some(Trigger::Lateral)
                 } else if heading_deg > c.max_heading_error_deg {
                     Some(Trigger::Heading)
                 } else if self.disagreeing >= c.k {
-                    Some(Trigger::Disagreement)
+                    Some(if predicted_unsafe.is_some() {
+                        Trigger::Classifier
+                    } else {
+                        Trigger::Disagreement
+                    })
                 } else {
                     None
                 };

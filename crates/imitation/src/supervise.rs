@@ -7,6 +7,7 @@ use lanekeep_sim::{Driver, Observation, PurePursuit, RunRecord, SimConfig};
 use lanekeep_track::Track;
 
 use crate::camera_loop::drive_with_camera_from;
+use crate::classifier::SafetyClassifier;
 use crate::error::Result;
 use crate::safety::{InControl, SafetyConfig, SafetyRule, Verdict};
 
@@ -75,10 +76,20 @@ pub fn drive_supervised(
     safety: &SafetyConfig,
     on_decision: impl FnMut(&Observation<'_>, &Image, &Supervised) -> Result<bool>,
 ) -> Result<SupervisedRun> {
-    drive_supervised_from(track, cfg, seed, 0.0, renderer, policy, safety, on_decision)
+    drive_supervised_from(
+        track,
+        cfg,
+        seed,
+        0.0,
+        renderer,
+        policy,
+        (safety, None),
+        on_decision,
+    )
 }
 
-/// [`drive_supervised`] starting at arc length `start_s`.
+/// [`drive_supervised`] starting at arc length `start_s`, with SafeDAgger's learned safety
+/// classifier in place of the disagreement criterion when one is given.
 #[allow(clippy::too_many_arguments)]
 pub fn drive_supervised_from(
     track: &Track,
@@ -87,7 +98,7 @@ pub fn drive_supervised_from(
     start_s: f64,
     renderer: &mut Renderer,
     policy: &mut dyn Driver,
-    safety: &SafetyConfig,
+    (safety, classifier): Watch<'_>,
     mut on_decision: impl FnMut(&Observation<'_>, &Image, &Supervised) -> Result<bool>,
 ) -> Result<SupervisedRun> {
     let mut rule = SafetyRule::new(*safety);
@@ -97,7 +108,10 @@ pub fn drive_supervised_from(
     let record = drive_with_camera_from(track, cfg, seed, start_s, renderer, |obs, input| {
         let policy_cmd = policy.steer(obs);
         let expert_cmd = expert.command(obs);
-        let verdict = rule.decide(&obs.frenet, policy_cmd, expert_cmd);
+        let predicted = classifier
+            .map(|c| c.predicts_unsafe(&input.rgb))
+            .transpose()?;
+        let verdict = rule.decide_with(&obs.frenet, policy_cmd, expert_cmd, predicted);
         let s = Supervised {
             policy_cmd,
             expert_cmd,
@@ -138,6 +152,10 @@ pub struct CollectPlan {
     pub stop_s: Option<f64>,
 }
 
+/// Who decides that the policy is about to go wrong: the rule alone, or the rule with a
+/// learned classifier in place of asking the expert.
+pub type Watch<'a> = (&'a SafetyConfig, Option<&'a SafetyClassifier>);
+
 impl CollectPlan {
     /// The provenance of a sample kept at `obs`, labelled with the expert's command.
     pub fn sample(
@@ -174,7 +192,7 @@ pub fn collect_supervised(
     seed: u64,
     renderer: &mut Renderer,
     policy: &mut dyn Driver,
-    safety: &SafetyConfig,
+    watch: Watch<'_>,
     plan: &CollectPlan,
     writer: &mut crate::dataset::DatasetWriter,
 ) -> Result<(SupervisedRun, u64)> {
@@ -187,7 +205,7 @@ pub fn collect_supervised(
         plan.start_s,
         renderer,
         policy,
-        safety,
+        watch,
         |obs, input, s| {
             if added >= plan.budget || plan.stop_s.is_some_and(|stop| obs.frenet.s > stop) {
                 return Ok(false);

@@ -175,6 +175,44 @@ fn every_algorithm_iterates_never_on_the_test_track_and_resume_equals_uninterrup
 }
 
 #[test]
+fn the_learned_safety_classifier_can_stand_in_for_the_rule() {
+    use lanekeep_imitation::experiment::SafetyMode;
+    let mut cfg = ExperimentConfig::preset("tiny", &repo()).unwrap();
+    cfg.algorithms = vec![Algorithm::Safedagger];
+    cfg.iterations = 1;
+    cfg.collection.safety = SafetyMode::Classifier;
+    let dir = tmp("classifier");
+    let r = run_experiment(&dir, &cfg, Mode::Fresh, &quiet()).unwrap();
+    // A classifier beside the base model and beside each iteration's model.
+    assert!(dir.join("base/safety.safetensors").is_file());
+    assert!(
+        dir.join("algorithms/safedagger/iter-01/safety.safetensors")
+            .is_file()
+    );
+    let it = &r.iterations[0];
+    let share = it.classifier_unsafe_share.expect("recorded");
+    assert!((0.0..=1.0).contains(&share), "{share}");
+    assert!(it.samples > 0);
+    // With the rule (the default) there is none.
+    let plain = run_experiment(
+        &tmp("rule"),
+        &ExperimentConfig {
+            collection: lanekeep_imitation::experiment::config::CollectionConfig {
+                safety: SafetyMode::Rule,
+                ..cfg.collection
+            },
+            ..cfg.clone()
+        },
+        Mode::Fresh,
+        &quiet(),
+    )
+    .unwrap();
+    assert_eq!(plain.iterations[0].classifier_unsafe_share, None);
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(tmp("rule"));
+}
+
+#[test]
 fn phase_two_collects_on_training_curves_like_the_test_failure() {
     let cfg = ExperimentConfig::preset("tiny", &repo()).unwrap();
     let tracks: Vec<NamedTrack> = cfg
@@ -228,6 +266,7 @@ fn phase_two_collects_on_training_curves_like_the_test_failure() {
         2,
         &net,
         0.0,
+        None,
         &previous,
         &mut w,
         &|_, _| {},

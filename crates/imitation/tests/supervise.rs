@@ -125,7 +125,7 @@ fn collection_keeps_expert_frames_and_takeover_triggers() {
         3,
         &mut r,
         &mut Constant(0.15),
-        &SafetyConfig::default(),
+        (&SafetyConfig::default(), None),
         &plan,
         &mut w,
     )
@@ -168,11 +168,54 @@ fn collection_keeps_expert_frames_and_takeover_triggers() {
         3,
         &mut r,
         &mut Constant(0.15),
-        &SafetyConfig::default(),
+        (&SafetyConfig::default(), None),
         &small,
         &mut w2,
     )
     .unwrap();
     assert_eq!(n, 5);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_safety_classifier_replaces_the_disagreement_criterion() {
+    use lanekeep_imitation::{SafetyClassifier, Trigger, drive_supervised_from};
+    use lanekeep_sim::PurePursuit;
+    let t = fixture("short_straight");
+    let mut r = renderer(&t);
+    let cfg = SimConfig::default();
+    let safety = SafetyConfig::default();
+    let mut count = |classifier: Option<&SafetyClassifier>| {
+        let mut triggers = Vec::new();
+        // The expert as the "policy": it never disagrees with itself.
+        let run = drive_supervised_from(
+            &t,
+            &cfg,
+            5,
+            0.0,
+            &mut r,
+            &mut PurePursuit::default(),
+            (&safety, classifier),
+            |_, _, s| {
+                triggers.extend(s.verdict.takeover);
+                Ok(true)
+            },
+        )
+        .unwrap();
+        (run.takeovers, triggers)
+    };
+    // The rule alone never takes over from a perfect driver...
+    assert_eq!(count(None), (0, vec![]));
+    // ... nor does a classifier that always says "safe" ...
+    let never = SafetyClassifier::constant(false).unwrap();
+    assert_eq!(count(Some(&never)), (0, vec![]));
+    // ... while one that always says "unsafe" takes over after k decisions, again after
+    // each handback.
+    let always = SafetyClassifier::constant(true).unwrap();
+    let (n, triggers) = count(Some(&always));
+    assert!(n >= 2, "{n} takeovers");
+    assert!(
+        triggers.iter().all(|t| *t == Trigger::Classifier),
+        "{triggers:?}"
+    );
 }

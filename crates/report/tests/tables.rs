@@ -56,6 +56,7 @@ fn iteration(a: Algorithm, it: u32, samples: u64) -> IterationResult {
         kept_bytes: 100 * u64::from(it) * 39_604,
         ewc_bytes: 0,
         beta: None,
+        classifier_unsafe_share: None,
         finished: Vec::new(),
         all_finished: false,
         timing: Timing {

@@ -76,6 +76,18 @@ pub(super) fn ensure_base(ctx: &Ctx<'_>) -> Result<BaseState> {
         None,
         (None, 0),
     )?;
+    // SafeDAgger's safety classifier for the base model, when the config uses one.
+    ctx.train_classifier(
+        &net,
+        &Examples {
+            frames: &frames,
+            labels: &labels,
+        },
+        None,
+        "base/safety",
+        &bdir.join("safety"),
+        (None, 0),
+    )?;
     let mut fisher_s = 0.0;
     let ewc = if cfg.algorithms.iter().any(|a| a.uses_ewc()) {
         let t = Instant::now();

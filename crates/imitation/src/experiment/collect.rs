@@ -19,11 +19,14 @@ use lanekeep_sim::{Driver, Mixture, PurePursuit, seed};
 use super::config::{Algorithm, ExperimentConfig};
 use super::results::{Phase, RunResult};
 use super::workers::{NamedTrack, with_renderer};
+use crate::classifier::SafetyClassifier;
 use crate::dataset::{Controller, DatasetWriter};
 use crate::error::{ImitationError, Result};
 use crate::phase2::{Perturbed, similar_stretches};
 use crate::safety::InControl;
-use crate::supervise::{CollectPlan, PolicyDriver, collect_supervised, drive_supervised_from};
+use crate::supervise::{
+    CollectPlan, PolicyDriver, Watch, collect_supervised, drive_supervised_from,
+};
 
 /// How an iteration's collection went.
 #[derive(Debug, Clone, PartialEq)]
@@ -116,7 +119,8 @@ pub fn needs_data(cfg: &ExperimentConfig, tracks: &[NamedTrack], previous: &[Run
 
 /// Collects iteration `iteration`'s data for `algorithm` with `net` (the previous
 /// iteration's model) into `writer`, given that model's evaluation `previous`.
-/// `beta` is DAgger's expert share. `progress(samples, budget)` after every run.
+/// `beta` is DAgger's expert share; `classifier`, when given, replaces the safety rule's
+/// disagreement criterion. `progress(samples, budget)` after every run.
 #[allow(clippy::too_many_arguments)]
 pub fn collect(
     cfg: &ExperimentConfig,
@@ -125,10 +129,12 @@ pub fn collect(
     iteration: u32,
     net: &PilotNet,
     beta: f64,
+    classifier: Option<&SafetyClassifier>,
     previous: &[RunResult],
     writer: &mut DatasetWriter,
     progress: &(dyn Fn(u64, u64) + Sync),
 ) -> Result<Collected> {
+    let watch = (&cfg.safety, classifier);
     let (phase, legs) = plan_legs(cfg, tracks, previous)
         .ok_or_else(|| ImitationError::Config("nothing to collect: every run finished".into()))?;
     let c = &cfg.collection;
@@ -190,6 +196,7 @@ pub fn collect(
                     run_seed,
                     r,
                     perturbed(mix, &leg, cfg, run_seed),
+                    watch,
                     &plan,
                     stride,
                     writer,
@@ -202,7 +209,7 @@ pub fn collect(
                     run_seed,
                     r,
                     &mut driver,
-                    &cfg.safety,
+                    watch,
                     &plan,
                     writer,
                 )?;
@@ -246,6 +253,7 @@ fn collect_mixture(
     run_seed: u64,
     renderer: &mut lanekeep_render::Renderer,
     mut driver: Perturbed<Mixture<PurePursuit, PolicyDriver<'_>>>,
+    watch: Watch<'_>,
     plan: &CollectPlan,
     stride: u64,
     writer: &mut DatasetWriter,
@@ -258,7 +266,7 @@ fn collect_mixture(
         plan.start_s,
         renderer,
         &mut driver,
-        &cfg.safety,
+        watch,
         |obs, input, s| {
             if added >= plan.budget || plan.stop_s.is_some_and(|stop| obs.frenet.s > stop) {
                 return Ok(false);

@@ -13,7 +13,8 @@
 //! test = "../../tracks/test.toml"  # evaluated on, never collected on
 //!
 //! [base]        samples = 901, track = 0 (index into train)
-//! [collection]  budget = 450 new samples per iteration, max_runs, phase-two settings
+//! [collection]  budget = 450 new samples per iteration, max_runs, phase-two settings,
+//!               safety = "rule" | "classifier" (SafeDAgger's learned safety policy)
 //! [evaluation]  runs = 3 per track, takeovers = true (a supervised run per run)
 //! [train]       the policy's TrainConfig (epochs 28, batch 50, lr 1e-4, l2 1e-4, ...)
 //! [aggregate]   epochs = 75 for SafeDAGGER and DAgger (they retrain on all data)
@@ -136,10 +137,28 @@ impl Default for BaseConfig {
     }
 }
 
+/// Who decides, while collecting, that the policy is about to go wrong.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SafetyMode {
+    /// The rule: lane and heading limits, and the policy disagreeing with the expert for
+    /// `k` decisions.
+    #[default]
+    Rule,
+    /// The original SafeDAgger's learned safety classifier replaces the disagreement
+    /// criterion (the lane and heading limits stay). One is trained after every policy.
+    Classifier,
+}
+
 /// How each iteration's data is gathered.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CollectionConfig {
+    /// The rule or SafeDAgger's learned classifier (evaluation's takeover counts always
+    /// use the rule).
+    pub safety: SafetyMode,
+    /// The classifier's output above which it calls the policy unsafe.
+    pub classifier_threshold: f64,
     /// New samples per iteration (the thesis had 418-491).
     pub budget: u64,
     /// Runs tried at most per iteration before training on what there is.
@@ -161,6 +180,8 @@ pub struct CollectionConfig {
 impl Default for CollectionConfig {
     fn default() -> Self {
         Self {
+            safety: SafetyMode::Rule,
+            classifier_threshold: 0.5,
             budget: 450,
             max_runs: 30,
             lead_m: 40.0,
@@ -451,6 +472,9 @@ impl ExperimentConfig {
                 "collection.perturb_rate must be in [0, 1], got {}",
                 c.perturb_rate
             ));
+        }
+        if !c.classifier_threshold.is_finite() {
+            return Err("collection.classifier_threshold must be finite".into());
         }
         if c.stretches == 0 {
             return Err("collection.stretches must be at least 1".into());

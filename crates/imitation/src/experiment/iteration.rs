@@ -85,6 +85,7 @@ pub(super) fn run_iteration(
     let ck = load_checkpoint(&model_path(dir, a, i - 1), &Device::Cpu)?;
     let net = ck.net;
     let beta = (a == Algorithm::Dagger).then(|| cfg.dagger.beta_decay.powi(i as i32));
+    let classifier = ctx.load_classifier(a, i - 1)?;
 
     // Collect.
     let t = Instant::now();
@@ -97,6 +98,7 @@ pub(super) fn run_iteration(
         i,
         &net,
         beta.unwrap_or(0.0),
+        classifier.as_ref(),
         previous,
         &mut writer,
         &|d, n| ctx.stage(Some(a), i, Stage::Collect, d, n),
@@ -204,6 +206,17 @@ pub(super) fn run_iteration(
         ewc.as_ref(),
         (Some(a), i),
     )?;
+    let classifier_unsafe_share = ctx.train_classifier(
+        &net,
+        &Examples {
+            frames: &frames,
+            labels: &labels,
+        },
+        classifier.map(|c| c.net),
+        &label("safety"),
+        &work.join("safety"),
+        (Some(a), i),
+    )?;
     drop(frames);
 
     // Consolidate.
@@ -263,6 +276,7 @@ pub(super) fn run_iteration(
         kept_bytes: kept_examples * frame_bytes,
         ewc_bytes: ewc.as_ref().map_or(0, |e| e.bytes() as u64),
         beta,
+        classifier_unsafe_share,
         finished,
         all_finished,
         timing: Timing {

@@ -17,7 +17,7 @@ pub mod results;
 pub mod runner;
 pub mod workers;
 
-pub use config::{Algorithm, ExperimentConfig, PRESETS};
+pub use config::{Algorithm, ExperimentConfig, PRESETS, SafetyMode};
 pub use results::{AlgorithmState, IterationResult, Phase, Results, RunResult, Timing};
 pub use runner::{
     Mode, Progress, RESULTS_FORMAT, RunOptions, Stage, dataset_dir, iteration_dir, run_experiment,

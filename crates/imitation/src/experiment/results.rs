@@ -110,6 +110,10 @@ pub struct IterationResult {
     pub ewc_bytes: u64,
     /// Expert share of DAgger's mixture this iteration.
     pub beta: Option<f64>,
+    /// With `collection.safety = "classifier"`: the share of training frames on which the
+    /// new policy was more than `tau` off (the classifier's positive class).
+    #[serde(default)]
+    pub classifier_unsafe_share: Option<f64>,
     /// Evaluation: runs finished / runs, per track, training tracks first.
     pub finished: Vec<(String, u32, u32)>,
     /// Whether every run on every track finished.

@@ -175,7 +175,74 @@ pub(super) fn model_path(dir: &Path, algorithm: Algorithm, i: u32) -> PathBuf {
     }
 }
 
+/// The safety classifier saved beside `algorithm`'s model of iteration `i`.
+pub(super) fn classifier_path(dir: &Path, algorithm: Algorithm, i: u32) -> PathBuf {
+    model_path(dir, algorithm, i).with_file_name("safety")
+}
+
 impl Ctx<'_> {
+    /// With `collection.safety = "classifier"`: trains the safety classifier for `policy`
+    /// on its training data (continuing from `previous`) and saves it as `path`. Returns
+    /// the share of frames labelled unsafe.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn train_classifier(
+        &self,
+        policy: &lanekeep_policy::PilotNet,
+        data: &lanekeep_policy::Examples<'_>,
+        previous: Option<lanekeep_policy::PilotNet>,
+        label: &str,
+        path: &Path,
+        (algorithm, iteration): (Option<Algorithm>, u32),
+    ) -> Result<Option<f64>> {
+        if self.cfg.collection.safety != super::config::SafetyMode::Classifier {
+            return Ok(None);
+        }
+        let tcfg = lanekeep_policy::TrainConfig {
+            seed: lanekeep_sim::seed::derive(self.cfg.seed, &format!("{label}/train")),
+            ..self.cfg.train
+        };
+        let (c, report) = crate::classifier::train_classifier(
+            policy,
+            data,
+            (
+                self.cfg.safety.tau,
+                self.cfg.collection.classifier_threshold,
+            ),
+            previous,
+            lanekeep_sim::seed::derive(self.cfg.seed, &format!("{label}/init")),
+            &tcfg,
+            |s, n| self.stage(algorithm, iteration, Stage::Train, s as u64, n as u64),
+        )?;
+        lanekeep_policy::save_checkpoint(
+            path,
+            &c.net,
+            None,
+            serde_json::json!({"role": "safety classifier", "threshold": c.threshold,
+                "tau": self.cfg.safety.tau, "unsafe_share": report.unsafe_share}),
+        )?;
+        Ok(Some(report.unsafe_share))
+    }
+
+    /// The safety classifier saved beside `algorithm`'s model of iteration `i`, when the
+    /// config uses one.
+    pub(super) fn load_classifier(
+        &self,
+        algorithm: Algorithm,
+        i: u32,
+    ) -> Result<Option<crate::classifier::SafetyClassifier>> {
+        if self.cfg.collection.safety != super::config::SafetyMode::Classifier {
+            return Ok(None);
+        }
+        let ck = lanekeep_policy::load_checkpoint(
+            &classifier_path(self.dir, algorithm, i),
+            &candle_core::Device::Cpu,
+        )?;
+        Ok(Some(crate::classifier::SafetyClassifier {
+            net: ck.net,
+            threshold: self.cfg.collection.classifier_threshold,
+        }))
+    }
+
     pub(super) fn progress(&self, p: Progress) {
         (self.opts.progress)(&p);
     }
