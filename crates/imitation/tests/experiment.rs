@@ -308,6 +308,15 @@ fn configs_name_the_file_and_the_field() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("quick") && e.contains("paper"), "{e}");
+    // Relative track paths become absolute, so the saved config resumes from anywhere.
+    let c = ExperimentConfig::from_toml_str(
+        "[tracks]\ntrain = [\"a.toml\"]\ntest = \"../b.toml\"\n",
+        Path::new("x.toml"),
+        Path::new("some/dir"),
+    )
+    .unwrap();
+    assert!(c.tracks.test.is_absolute(), "{}", c.tracks.test.display());
+    assert!(c.tracks.train[0].ends_with("some/dir/a.toml"));
     // The shipped presets are valid.
     for (name, _) in lanekeep_imitation::experiment::PRESETS {
         ExperimentConfig::preset(name, &repo()).unwrap();

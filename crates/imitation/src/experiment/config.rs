@@ -381,12 +381,15 @@ impl ExperimentConfig {
                 path: path.to_path_buf(),
                 reason: format!("not a valid experiment config: {e}"),
             })?;
+        // Absolute, so that the config saved beside the results resolves the same tracks
+        // when the experiment is resumed from another folder.
         let resolve = |p: &PathBuf| {
-            if p.is_absolute() {
+            let joined = if p.is_absolute() {
                 p.clone()
             } else {
                 base_dir.join(p)
-            }
+            };
+            std::path::absolute(&joined).unwrap_or(joined)
         };
         cfg.tracks.train = cfg.tracks.train.iter().map(resolve).collect();
         cfg.tracks.test = resolve(&cfg.tracks.test);
