@@ -569,3 +569,20 @@ fn experiment_results_do_not_depend_on_the_thread_count() {
     assert!(String::from_utf8_lossy(&bad.stderr).contains("unknown algorithm"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn report_of_a_folder_without_results_says_so() {
+    let dir = tmp("no-results");
+    let out = lanekeep(&["report", dir.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("results.json") && err.contains("cannot read"),
+        "{err}"
+    );
+    std::fs::write(dir.join("results.json"), "{\"not\": \"results\"}").unwrap();
+    let out = lanekeep(&["report", dir.to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not an experiment's results.json"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

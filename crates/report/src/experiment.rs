@@ -47,10 +47,17 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ReportError + '_ {
     }
 }
 
+fn cannot_read(path: &Path, e: std::io::Error) -> ReportError {
+    ReportError::Input {
+        path: path.to_path_buf(),
+        reason: format!("cannot read: {e}"),
+    }
+}
+
 /// Loads `DIR/results.json`.
 pub fn load_results(dir: &Path) -> Result<Results> {
     let path = dir.join("results.json");
-    let text = std::fs::read_to_string(&path).map_err(io(&path))?;
+    let text = std::fs::read_to_string(&path).map_err(|e| cannot_read(&path, e))?;
     serde_json::from_str(&text).map_err(|e| ReportError::Input {
         path,
         reason: format!("not an experiment's results.json: {e}"),
@@ -127,7 +134,7 @@ pub fn figure_panels(r: &Results) -> (Panel, Vec<Panel>) {
 }
 
 fn read_xy(path: &Path) -> Result<Vec<(f64, f64)>> {
-    let text = std::fs::read_to_string(path).map_err(io(path))?;
+    let text = std::fs::read_to_string(path).map_err(|e| cannot_read(path, e))?;
     let mut pts = Vec::new();
     for (k, line) in text.lines().enumerate().skip(1) {
         let mut f = line.split(',');
