@@ -184,7 +184,6 @@ impl Ctx<'_> {
     /// With `collection.safety = "classifier"`: trains the safety classifier for `policy`
     /// on its training data (continuing from `previous`) and saves it as `path`. Returns
     /// the share of frames labelled unsafe.
-    #[allow(clippy::too_many_arguments)]
     pub(super) fn train_classifier(
         &self,
         policy: &lanekeep_policy::PilotNet,
