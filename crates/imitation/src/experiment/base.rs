@@ -9,7 +9,7 @@ use lanekeep_policy::{
 };
 use lanekeep_sim::seed;
 
-use super::iteration::{examples_of, fisher_split};
+use super::iteration::{examples_of, fisher_split, select};
 use super::results::{BaseResult, RunResult};
 use super::runner::{Ctx, Progress, Stage, finished_summary, io, read_json, remove_dir};
 use super::workers::{evaluate, with_renderer, write_trajectories};
@@ -96,7 +96,7 @@ pub(super) fn ensure_base(ctx: &Ctx<'_>) -> Result<BaseState> {
             cfg.ewc.fisher_samples,
             seed::derive(cfg.seed, "base/fisher"),
         );
-        let (f, l) = examples_of(&ds, Some(&idx))?;
+        let (f, l) = select(&frames, &labels, &idx);
         ctx.stage(None, 0, Stage::Fisher, 0, 1);
         let fisher = diagonal_fisher(&net, &f, &l, cfg.ewc.fisher)?;
         let mut e = Ewc::new(cfg.ewc.lambda, EwcMode::PerTask)?;

@@ -42,16 +42,17 @@ pub(super) fn examples_of(ds: &Dataset, idx: Option<&[usize]>) -> Result<(Vec<u8
     }
 }
 
-fn mse_on(net: &PilotNet, ds: &Dataset) -> Result<f64> {
-    let (f, l) = examples_of(ds, None)?;
-    Ok(evaluate_mse(
-        net,
-        &Examples {
-            frames: &f,
-            labels: &l,
-        },
-        100,
-    )?)
+/// The examples at `idx` of frames and labels already in memory.
+pub(super) fn select(frames: &[u8], labels: &[f32], idx: &[usize]) -> (Vec<u8>, Vec<f32>) {
+    let mut f = Vec::with_capacity(idx.len() * FRAME_BYTES);
+    for &i in idx {
+        f.extend_from_slice(&frames[i * FRAME_BYTES..(i + 1) * FRAME_BYTES]);
+    }
+    (f, idx.iter().map(|&i| labels[i]).collect())
+}
+
+fn mse_on(net: &PilotNet, frames: &[u8], labels: &[f32]) -> Result<f64> {
+    Ok(evaluate_mse(net, &Examples { frames, labels }, 100)?)
 }
 
 /// Indices of `n` examples chosen for the Fisher out of `len`, sorted; the rest.
@@ -135,7 +136,9 @@ pub(super) fn run_iteration(
     } else {
         (Vec::new(), (0..new.len()).collect())
     };
-    let (mut frames, mut labels) = examples_of(&new, Some(&train_idx))?;
+    // The new data is read once; the training and Fisher sets are taken from memory.
+    let (new_frames, new_labels) = examples_of(&new, None)?;
+    let (mut frames, mut labels) = select(&new_frames, &new_labels, &train_idx);
     let mut kept_examples = 0u64;
     if a.aggregates() {
         for k in 0..i {
@@ -224,7 +227,7 @@ pub(super) fn run_iteration(
     if let Some(e) = ewc.as_mut() {
         let t = Instant::now();
         ctx.stage(Some(a), i, Stage::Fisher, 0, 1);
-        let (f, l) = examples_of(&new, Some(&fisher_idx))?;
+        let (f, l) = select(&new_frames, &new_labels, &fisher_idx);
         let fisher = diagonal_fisher(&net, &f, &l, cfg.ewc.fisher)?;
         e.consolidate(&net, fisher)?;
         fisher_s = t.elapsed().as_secs_f64();
@@ -235,8 +238,12 @@ pub(super) fn run_iteration(
     }
 
     // Forgetting: MSE on this iteration's data and on the previous one's.
-    let current_data_mse = mse_on(&net, &new)?;
-    let previous_data_mse = mse_on(&net, &Dataset::open(&dataset_dir(dir, a, i - 1))?)?;
+    let current_data_mse = mse_on(&net, &new_frames, &new_labels)?;
+    drop(new_frames);
+    let (prev_frames, prev_labels) =
+        examples_of(&Dataset::open(&dataset_dir(dir, a, i - 1))?, None)?;
+    let previous_data_mse = mse_on(&net, &prev_frames, &prev_labels)?;
+    drop(prev_frames);
     save_checkpoint(
         &work.join("model"),
         &net,
