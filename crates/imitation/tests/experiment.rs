@@ -20,7 +20,7 @@ fn repo() -> PathBuf {
 }
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("lanekeep-exp-{}-{name}", std::process::id()));
+    let d = tmp_path(name);
     let _ = std::fs::remove_dir_all(&d);
     d
 }
@@ -37,6 +37,11 @@ fn without_timing(r: &Results) -> serde_json::Value {
         base.remove(k);
     }
     v
+}
+
+/// The folder `tmp(name)` uses, without clearing it.
+fn tmp_path(name: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("lanekeep-exp-{}-{name}", std::process::id()))
 }
 
 fn quiet() -> RunOptions<'static> {
@@ -181,6 +186,11 @@ fn the_learned_safety_classifier_can_stand_in_for_the_rule() {
     cfg.algorithms = vec![Algorithm::Safedagger];
     cfg.iterations = 1;
     cfg.collection.safety = SafetyMode::Classifier;
+    // A threshold no output reaches: the classifier never calls the expert, only the lane
+    // and heading limits do. The tiny base model disagrees with the expert from the first
+    // decisions, so the rule calls it at once: the frames collected must differ if the
+    // classifier is really used.
+    cfg.collection.classifier_threshold = 1e9;
     let dir = tmp("classifier");
     let r = run_experiment(&dir, &cfg, Mode::Fresh, &quiet()).unwrap();
     // A classifier beside the base model and beside each iteration's model.
@@ -208,6 +218,17 @@ fn the_learned_safety_classifier_can_stand_in_for_the_rule() {
     )
     .unwrap();
     assert_eq!(plain.iterations[0].classifier_unsafe_share, None);
+    // The classifier, not the disagreement rule, chose which frames were collected.
+    // (The rule run below keeps the same threshold field, unused in rule mode.)
+    let kept = |d: &Path| {
+        Dataset::open(&dataset_dir(d, Algorithm::Safedagger, 1))
+            .unwrap()
+            .samples()
+            .iter()
+            .map(|s| (s.track.clone(), s.run, s.decision))
+            .collect::<Vec<_>>()
+    };
+    assert_ne!(kept(&dir), kept(&tmp_path("rule")));
     let _ = std::fs::remove_dir_all(&dir);
     let _ = std::fs::remove_dir_all(tmp("rule"));
 }
