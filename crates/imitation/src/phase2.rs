@@ -160,13 +160,15 @@ mod tests {
             found.iter().all(|s| s.curvature < 0.0),
             "same turn direction only"
         );
-        // Best first: the tightest right curve of the two (train2's 45 m radius).
+        // Best first: the 22 m turn's counterpart, train2's 23 m right, then train1's 24 m.
         assert_eq!(found[0].track, 1);
-        assert!((1.0 / found[0].curvature.abs() - 45.0).abs() < 1e-6);
+        assert!((1.0 / found[0].curvature.abs() - 23.0).abs() < 1e-6);
+        assert_eq!(found[1].track, 0);
+        assert!((1.0 / found[1].curvature.abs() - 24.0).abs() < 1e-6);
         assert!(found.windows(2).all(|w| w[0].distance <= w[1].distance));
-        // One entry per curve: train1 has 3 right curves, train2 has 3.
-        assert_eq!(found.iter().filter(|s| s.track == 0).count(), 3);
-        assert_eq!(found.iter().filter(|s| s.track == 1).count(), 3);
+        // One entry per curve: train1 has 5 right curves, train2 has 5.
+        assert_eq!(found.iter().filter(|s| s.track == 0).count(), 5);
+        assert_eq!(found.iter().filter(|s| s.track == 1).count(), 5);
         for s in &found {
             assert!(s.start_s <= s.apex_s && s.apex_s - s.start_s <= 40.0 + 1e-9);
         }

@@ -42,6 +42,7 @@
 //! # Ok::<(), lanekeep_track::TrackError>(())
 //! ```
 
+pub mod curves;
 pub mod error;
 pub mod format;
 pub mod frenet;
@@ -49,6 +50,7 @@ pub mod geometry;
 mod index;
 mod track;
 
+pub use curves::{Curve, sequences};
 pub use error::{Result, TrackError};
 pub use format::{
     Direction, ElementKind, ElementSpec, MarkingSpec, RoadSpec, StartSpec, TrackSpec,

@@ -20,37 +20,116 @@ fn err(text: &str) -> String {
 
 #[test]
 fn thesis_track_lengths_within_half_a_percent() {
-    for (name, want) in [("train1", 1925.0), ("train2", 1448.0), ("test", 1939.0)] {
-        let t = Track::load(repo().join(format!("tracks/{name}.toml"))).unwrap();
-        let rel = (t.length() - want).abs() / want;
-        assert!(rel < 0.005, "{name}: {} m vs {want} m", t.length());
-        assert_eq!(t.name(), name);
+    for dir in ["tracks", "tracks/extrapolation"] {
+        for (name, want) in [("train1", 1925.0), ("train2", 1448.0), ("test", 1939.0)] {
+            let t = Track::load(repo().join(format!("{dir}/{name}.toml"))).unwrap();
+            let rel = (t.length() - want).abs() / want;
+            assert!(rel < 0.005, "{dir}/{name}: {} m vs {want} m", t.length());
+            assert_eq!(t.name(), name);
+        }
     }
+}
+
+fn load_set(dir: &str) -> (Track, Track, Track) {
+    let load = |n: &str| Track::load(repo().join(format!("{dir}/{n}.toml"))).unwrap();
+    (load("train1"), load("train2"), load("test"))
 }
 
 #[test]
 fn test_track_is_harder_with_a_sharp_right_near_204m() {
-    let load = |n: &str| Track::load(repo().join(format!("tracks/{n}.toml"))).unwrap();
-    let (t1, t2, te) = (load("train1"), load("train2"), load("test"));
-    // Sharpest curvature between 180 m and 230 m is a right turn (negative) under 25 m.
-    let k = te
-        .samples()
-        .iter()
-        .filter(|p| (180.0..230.0).contains(&p.s))
-        .map(|p| p.point.curvature)
-        .fold(0.0_f64, f64::min);
-    assert!(k < -1.0 / 25.0, "curvature near 204 m is {k}");
-    let at_204 = te.point_at(204.0).curvature;
-    assert!(at_204 < -1.0 / 25.0, "not turning right at 204 m: {at_204}");
-    assert!(te.min_radius() < t1.min_radius() && te.min_radius() < t2.min_radius());
-    // More turning per metre than either training track.
-    let per_m = |t: &Track| t.total_turning_deg() / t.length();
-    assert!(per_m(&te) > 1.5 * per_m(&t1) && per_m(&te) > per_m(&t2));
-    // Both directions on every track.
-    for t in [&t1, &t2, &te] {
-        let left = t.elements().iter().any(|e| e.spec.curvature_start > 0.0);
-        let right = t.elements().iter().any(|e| e.spec.curvature_start < 0.0);
-        assert!(left && right, "{}", t.name());
+    for dir in ["tracks", "tracks/extrapolation"] {
+        let (t1, t2, te) = load_set(dir);
+        // Sharpest curvature between 180 m and 230 m is a right turn (negative) under 25 m.
+        let k = te
+            .samples()
+            .iter()
+            .filter(|p| (180.0..230.0).contains(&p.s))
+            .map(|p| p.point.curvature)
+            .fold(0.0_f64, f64::min);
+        assert!(k < -1.0 / 25.0, "{dir}: curvature near 204 m is {k}");
+        let at_204 = te.point_at(204.0).curvature;
+        assert!(
+            at_204 < -1.0 / 25.0,
+            "{dir}: not turning right at 204 m: {at_204}"
+        );
+        assert!(te.min_radius() < t1.min_radius() && te.min_radius() < t2.min_radius());
+        // More turning per metre than either training track.
+        let per_m = |t: &Track| t.total_turning_deg() / t.length();
+        assert!(per_m(&te) > 1.5 * per_m(&t1) && per_m(&te) > per_m(&t2));
+        // Both directions on every track.
+        for t in [&t1, &t2, &te] {
+            let left = t.elements().iter().any(|e| e.spec.curvature_start > 0.0);
+            let right = t.elements().iter().any(|e| e.spec.curvature_start < 0.0);
+            assert!(left && right, "{dir}/{}", t.name());
+        }
+    }
+}
+
+/// The curves of `test` that no curve of `train` resembles (same direction, radius within
+/// 15 %).
+fn without_counterpart(test: &Track, train: &[&Track]) -> Vec<lanekeep_track::Curve> {
+    test.curves()
+        .into_iter()
+        .filter(|c| {
+            !train
+                .iter()
+                .any(|t| t.curves().iter().any(|o| c.resembles(o, 0.15)))
+        })
+        .collect()
+}
+
+#[test]
+fn every_test_curve_has_a_training_counterpart_and_the_test_track_stays_harder() {
+    let (t1, t2, te) = load_set("tracks");
+    let missing = without_counterpart(&te, &[&t1, &t2]);
+    assert!(
+        missing.is_empty(),
+        "test curves without a counterpart: {missing:?}"
+    );
+    // The earlier tracks, kept as the extrapolation variant, break the rule (that is their
+    // point): their test curves are up to twice as sharp as any training curve.
+    let (o1, o2, oe) = load_set("tracks/extrapolation");
+    assert!(without_counterpart(&oe, &[&o1, &o2]).len() >= 5);
+
+    let curves = te.curves();
+    assert!(curves.len() >= 14, "{} curves", curves.len());
+    // Difficult parts over the whole route: a curve tighter than 45 m in every 400 m
+    // stretch, the last 700 m included.
+    for from in (0..1600).step_by(100).map(f64::from) {
+        assert!(
+            curves
+                .iter()
+                .any(|c| c.min_radius_m < 45.0 && c.end_s > from && c.start_s < from + 400.0),
+            "no tight curve in [{from}, {}) m",
+            from + 400.0
+        );
+    }
+    assert!(
+        curves
+            .iter()
+            .filter(|c| c.start_s > te.length() - 700.0 && c.min_radius_m < 45.0)
+            .count()
+            >= 4
+    );
+    // Tighter sequences: the test track has S-bends and a three-curve chain, and no
+    // training track has a pair of consecutive curves like one of the test track's.
+    let seq = lanekeep_track::sequences(&curves, 40.0);
+    assert!(seq.len() >= 5, "{} sequences", seq.len());
+    assert!(
+        seq.iter()
+            .filter(|(a, b)| a.direction != b.direction)
+            .count()
+            >= 4
+    );
+    for t in [&t1, &t2] {
+        for (a, b) in lanekeep_track::sequences(&t.curves(), 40.0) {
+            assert!(
+                !seq.iter()
+                    .any(|(x, y)| x.resembles(&a, 0.15) && y.resembles(&b, 0.15)),
+                "{} repeats the test track's sequence {a:?} -> {b:?}",
+                t.name()
+            );
+        }
     }
 }
 
