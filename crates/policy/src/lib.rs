@@ -29,4 +29,4 @@ pub use ewc::{
 };
 pub use model::{Architecture, Dropout, FRAME_BYTES, PilotNet, images_to_tensor};
 pub use rehearsal::{DEFAULT_CAPACITY, Fifo, Reservoir};
-pub use train::{Examples, TrainConfig, TrainReport, evaluate_mse, train};
+pub use train::{Examples, TrainConfig, TrainReport, evaluate_mse, train, train_split};

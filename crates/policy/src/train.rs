@@ -130,6 +130,14 @@ impl Examples<'_> {
 pub struct TrainReport {
     /// Mean training MSE per epoch (without regularisation, with dropout).
     pub train_mse: Vec<f64>,
+    /// Mean EWC penalty per epoch (`lambda / 2 * sum F (theta - theta*)^2`; empty without
+    /// EWC).
+    #[serde(default)]
+    pub ewc_penalty: Vec<f64>,
+    /// The penalty's share of the mean loss (MSE + L2 + penalty) per epoch (empty without
+    /// EWC).
+    #[serde(default)]
+    pub ewc_penalty_share: Vec<f64>,
     /// Validation MSE per epoch (no dropout), if there is a validation split.
     pub validation_mse: Vec<f64>,
     /// Examples trained on / held out.
@@ -167,28 +175,58 @@ pub fn train(
     data: &Examples<'_>,
     cfg: &TrainConfig,
     ewc: Option<&Ewc>,
-    mut progress: impl FnMut(usize, usize),
+    progress: impl FnMut(usize, usize),
 ) -> Result<TrainReport> {
     cfg.validate()?;
     data.check()?;
-    let t0 = std::time::Instant::now();
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut order: Vec<usize> = (0..data.len()).collect();
     order.shuffle(&mut rng);
     let n_val = (data.len() as f64 * cfg.validation_fraction).round() as usize;
     let (val_idx, train_idx) = order.split_at(n_val);
-    if train_idx.is_empty() {
+    let (vf, vl) = data.batch(val_idx);
+    let (tf, tl) = data.batch(train_idx);
+    train_split(
+        net,
+        &Examples {
+            frames: &tf,
+            labels: &tl,
+        },
+        &Examples {
+            frames: &vf,
+            labels: &vl,
+        },
+        cfg,
+        ewc,
+        progress,
+    )
+}
+
+/// Trains `net` on `data`, measuring the MSE on `validation` (never trained on) after
+/// every epoch; `cfg.validation_fraction` is not used. Shuffling and dropout draw from
+/// `cfg.seed`.
+pub fn train_split(
+    net: &PilotNet,
+    data: &Examples<'_>,
+    validation: &Examples<'_>,
+    cfg: &TrainConfig,
+    ewc: Option<&Ewc>,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<TrainReport> {
+    cfg.validate()?;
+    data.check()?;
+    validation.check()?;
+    let t0 = std::time::Instant::now();
+    if data.is_empty() {
         return Err(PolicyError::Config(format!(
-            "no training examples left of {}",
-            data.len()
+            "no training examples left ({} held out for validation)",
+            validation.len()
         )));
     }
-    let (vf, vl) = data.batch(val_idx);
-    let val = Examples {
-        frames: &vf,
-        labels: &vl,
-    };
-    let mut train_idx = train_idx.to_vec();
+    let val = *validation;
+    let n_val = val.len();
+    let train_idx: Vec<usize> = (0..data.len()).collect();
+    let mut train_idx = train_idx;
     let mut shuffle_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5348_5546);
     let mut dropout_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x4452_4F50);
     let mut opt = AdamW::new(
@@ -209,6 +247,8 @@ pub fn train(
     let total = steps_per_epoch * cfg.epochs;
     let mut report = TrainReport {
         train_mse: Vec::new(),
+        ewc_penalty: Vec::new(),
+        ewc_penalty_share: Vec::new(),
         validation_mse: Vec::new(),
         train_examples: train_idx.len(),
         validation_examples: n_val,
@@ -217,7 +257,8 @@ pub fn train(
     let mut step = 0;
     for epoch in 1..=cfg.epochs {
         train_idx.shuffle(&mut shuffle_rng);
-        let mut sum = 0.0;
+        let (mut sum, mut penalty_sum, mut loss_sum) = (0.0, 0.0, 0.0);
+        let mut penalised = false;
         for (b, chunk) in train_idx.chunks(cfg.batch_size).enumerate() {
             let (f, l) = data.batch(chunk);
             let x = images_to_tensor(&f, net.device())?;
@@ -239,9 +280,12 @@ pub fn train(
                 loss = (loss + (l2 * (0.5 * cfg.l2))?)?;
             }
             if let Some(p) = ewc.map(|e| e.penalty(net)).transpose()?.flatten() {
+                penalty_sum += f64::from(p.to_scalar::<f32>()?) * chunk.len() as f64;
+                penalised = true;
                 loss = (loss + p)?;
             }
             let value = loss.to_scalar::<f32>()?;
+            loss_sum += f64::from(value) * chunk.len() as f64;
             if !value.is_finite() {
                 return Err(PolicyError::Diverged {
                     epoch,
@@ -255,6 +299,16 @@ pub fn train(
             progress(step, total);
         }
         report.train_mse.push(sum / train_idx.len() as f64);
+        if penalised {
+            report
+                .ewc_penalty
+                .push(penalty_sum / train_idx.len() as f64);
+            report.ewc_penalty_share.push(if loss_sum > 0.0 {
+                penalty_sum / loss_sum
+            } else {
+                0.0
+            });
+        }
         if !val.is_empty() {
             report.validation_mse.push(evaluate_mse(net, &val, 100)?);
         }
