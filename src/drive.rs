@@ -63,12 +63,26 @@ pub struct DriveArgs {
     /// needed to get through each track (the thesis's proposed metric).
     #[arg(long)]
     pub supervised: bool,
+    /// With --supervised: what makes the expert take over, besides the lane and heading
+    /// limits: `supervisor` (the car is about to cross a lane line, as a person in the seat
+    /// would judge) or `rule` (SafeDAgger's: the policy disagrees with the expert).
+    #[arg(long, value_enum, default_value_t = TakeoverArg::Supervisor)]
+    pub takeover: TakeoverArg,
     /// Checkpoint for `--driver policy` (path without extension, as `lanekeep train --out`).
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// Pure-pursuit look-ahead, metres.
     #[arg(long, default_value_t = 6.0)]
     pub lookahead: f64,
+}
+
+/// `--takeover`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum TakeoverArg {
+    /// Time to line crossing under a second.
+    Supervisor,
+    /// SafeDAgger's disagreement rule.
+    Rule,
 }
 
 /// One line of `runs.json`.
@@ -335,6 +349,10 @@ fn drive_with_camera_saving(
             r,
             driver,
             &SafetyConfig::default(),
+            match args.takeover {
+                TakeoverArg::Supervisor => lanekeep_imitation::Criterion::Supervisor,
+                TakeoverArg::Rule => lanekeep_imitation::Criterion::Disagreement,
+            },
             |obs, input, _| {
                 save(obs, input)?;
                 Ok(true)

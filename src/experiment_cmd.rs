@@ -15,8 +15,10 @@ use crate::output::print_out;
 /// Arguments of `lanekeep experiment` (its help text is on the subcommand in main.rs).
 #[derive(Debug, clap::Args)]
 pub struct ExperimentArgs {
-    /// A shipped preset: quick (about 10 minutes), paper (the thesis's protocol), tiny
-    /// (seconds, on the fixture tracks; what the tests run).
+    /// A shipped preset: quick (minutes), paper (the thesis's protocol and four
+    /// algorithms), paper-plus (the same with DAgger and online EWC), extrapolation (the
+    /// paper protocol on tracks/extrapolation/), tiny (seconds, on the fixture tracks;
+    /// what the tests run).
     #[arg(long, conflicts_with_all = ["config", "resume"])]
     preset: Option<String>,
     /// An experiment config file (TOML; see assets/experiments/paper.toml). Track paths

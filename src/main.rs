@@ -9,6 +9,7 @@ mod bench;
 mod drive;
 mod experiment_cmd;
 mod output;
+mod predict_cmd;
 mod record_cmd;
 mod render_cmd;
 mod track_cmd;
@@ -36,10 +37,11 @@ enum Command {
     Track(TrackCommand),
     /// Run the thesis's experiment end to end (default: the quick preset into runs/).
     ///
-    /// A base model from expert demonstrations, then for every algorithm (naive, SafeDAGGER,
-    /// EWC-SD, EWC-SD + rehearsal, DAgger, EWC-SD with online EWC) up to N iterations of
-    /// collecting data with the expert stepping in, retraining, and the evaluation round
-    /// (each track driven several times: distance, finished, takeovers).
+    /// A base model from expert demonstrations, then for every algorithm (the thesis's
+    /// naive, SafeDAGGER, EWC-SD and EWC-SD + rehearsal; DAgger and EWC-SD with online EWC
+    /// on request) up to N iterations of collecting data with the supervisor stepping in,
+    /// retraining, and the evaluation round (each track driven several times: distance,
+    /// finished, takeovers).
     ///
     /// Everything lands in the output folder: config.toml (the resolved config),
     /// results.json, log.txt, the base model and each iteration's data, model and
@@ -61,6 +63,9 @@ enum Command {
     Record(record_cmd::RecordArgs),
     /// Train the PilotNet policy on datasets (behaviour cloning) and save a checkpoint.
     Train(train_cmd::TrainArgs),
+    /// A checkpoint's steering output for every frame of a dataset, as CSV (with the labels
+    /// and provenance), for checking a network outside lanekeep.
+    Predict(predict_cmd::PredictArgs),
     /// Inspect, verify and export datasets.
     #[command(subcommand)]
     Dataset(record_cmd::DatasetCommand),
@@ -174,6 +179,7 @@ fn main() -> ExitCode {
         Command::Record(args) => record_cmd::record(&args),
         Command::Dataset(cmd) => record_cmd::dataset(&cmd),
         Command::Train(args) => train_cmd::run(&args),
+        Command::Predict(args) => predict_cmd::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -84,6 +84,7 @@ pub fn record(args: &RecordArgs) -> Result<()> {
         iteration: args.iteration,
         track_name: nt.stem.clone(),
         max_runs: 1000,
+        every: 1.0,
     };
     let summary = record_expert(&nt.track, &cfg, &mut renderer, &mut writer, &plan, |n| {
         bar.set_position(n)

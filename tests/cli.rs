@@ -440,6 +440,63 @@ fn train_a_policy_on_a_recorded_dataset() {
     ]);
     assert!(!no_model.status.success());
     assert!(String::from_utf8_lossy(&no_model.stderr).contains("--model"));
+    // The network's output for every frame: one frame per call, as the closed loop sees
+    // it, repeatably; batched calls agree to float32 round-off.
+    let pred = dir.join("pred.csv");
+    let m = model.to_str().unwrap();
+    let predict = |out: &Path, batch: &str| {
+        ok(&[
+            "predict",
+            "--model",
+            m,
+            "--dataset",
+            ds.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--batch",
+            batch,
+        ]);
+        let text = std::fs::read_to_string(out).unwrap();
+        let lines: Vec<String> = text.lines().map(String::from).collect();
+        assert_eq!(lines.len(), 61);
+        assert!(
+            lines[0].starts_with("index,label,prediction,"),
+            "{}",
+            lines[0]
+        );
+        let p: Vec<f64> = lines[1..]
+            .iter()
+            .map(|l| l.split(',').nth(2).unwrap().parse().unwrap())
+            .collect();
+        (text, p)
+    };
+    let (text, preds) = predict(&pred, "1");
+    assert_eq!(predict(&dir.join("again.csv"), "1").0, text);
+    let (_, batched) = predict(&dir.join("pred7.csv"), "7");
+    assert!(
+        preds
+            .iter()
+            .zip(&batched)
+            .all(|(a, b)| (a - b).abs() < 1e-5)
+    );
+    assert!(preds.iter().all(|p| p.is_finite() && p.abs() < 5.0));
+    assert!(
+        preds.iter().any(|p| (p - preds[0]).abs() > 1e-6),
+        "one output for all frames"
+    );
+    // Its output never lands inside the dataset it reads.
+    let inside = lanekeep(&[
+        "predict",
+        "--model",
+        m,
+        "--dataset",
+        ds.to_str().unwrap(),
+        "--out",
+        ds.join("p.csv").to_str().unwrap(),
+    ]);
+    assert!(!inside.status.success());
+    assert!(String::from_utf8_lossy(&inside.stderr).contains("inside the dataset"));
+    assert!(!ds.join("p.csv").exists());
     // A damaged dataset stops training before anything is written.
     std::fs::write(ds.join("labels.csv"), "index\n").unwrap();
     let bad = lanekeep(&[

@@ -35,7 +35,10 @@ pub use dataset::{Controller, Dataset, DatasetWriter, FrameShape, Manifest, Samp
 pub use error::{ImitationError, Result};
 pub use phase2::{Perturbed, Stretch, curvature_near, similar_stretches};
 pub use record::{RecordPlan, RecordSummary, record_expert};
-pub use safety::{InControl, SafetyConfig, SafetyRule, Trigger, Verdict};
+pub use safety::{
+    Criterion, InControl, SafetyConfig, SafetyRule, Situation, Trigger, Verdict,
+    time_to_line_crossing,
+};
 pub use supervise::{
     CollectPlan, PolicyDriver, Supervised, SupervisedRun, collect_supervised, drive_supervised,
     drive_supervised_from,

@@ -9,7 +9,7 @@ use lanekeep_track::Track;
 use crate::camera_loop::drive_with_camera_from;
 use crate::classifier::SafetyClassifier;
 use crate::error::Result;
-use crate::safety::{InControl, SafetyConfig, SafetyRule, Verdict};
+use crate::safety::{Criterion, InControl, SafetyConfig, SafetyRule, Situation, Verdict};
 
 /// A [`Driver`] that steers with a PilotNet from the camera frame.
 pub struct PolicyDriver<'a> {
@@ -65,8 +65,13 @@ pub struct SupervisedRun {
     pub expert_decisions: u64,
 }
 
-/// Drives `policy` on `track` with the expert taking over by `safety`'s rule, calling
-/// `on_decision(obs, input, supervised)` at every decision (return `false` to stop).
+/// Drives `policy` on `track` with the expert taking over by `safety`'s limits and
+/// `criterion`, calling `on_decision(obs, input, supervised)` at every decision (return
+/// `false` to stop).
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the closed loop's parts, each distinct"
+)]
 pub fn drive_supervised(
     track: &Track,
     cfg: &SimConfig,
@@ -74,6 +79,7 @@ pub fn drive_supervised(
     renderer: &mut Renderer,
     policy: &mut dyn Driver,
     safety: &SafetyConfig,
+    criterion: Criterion,
     on_decision: impl FnMut(&Observation<'_>, &Image, &Supervised) -> Result<bool>,
 ) -> Result<SupervisedRun> {
     drive_supervised_from(
@@ -83,14 +89,21 @@ pub fn drive_supervised(
         0.0,
         renderer,
         policy,
-        (safety, None),
+        Watch {
+            safety,
+            criterion,
+            classifier: None,
+        },
         on_decision,
     )
 }
 
-/// [`drive_supervised`] starting at arc length `start_s`, with SafeDAgger's learned safety
-/// classifier in place of the disagreement criterion when one is given.
-#[allow(clippy::too_many_arguments)]
+/// [`drive_supervised`] starting at arc length `start_s`, watched by `watch` (with
+/// [`Criterion::Classifier`], SafeDAgger's learned safety classifier must be given).
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the closed loop's parts, each distinct"
+)]
 pub fn drive_supervised_from(
     track: &Track,
     cfg: &SimConfig,
@@ -98,20 +111,29 @@ pub fn drive_supervised_from(
     start_s: f64,
     renderer: &mut Renderer,
     policy: &mut dyn Driver,
-    (safety, classifier): Watch<'_>,
+    watch: Watch<'_>,
     mut on_decision: impl FnMut(&Observation<'_>, &Image, &Supervised) -> Result<bool>,
 ) -> Result<SupervisedRun> {
-    let mut rule = SafetyRule::new(*safety);
+    if watch.criterion == Criterion::Classifier && watch.classifier.is_none() {
+        return Err(crate::error::ImitationError::Config(
+            "the classifier criterion needs a safety classifier".into(),
+        ));
+    }
+    let mut rule = SafetyRule::new(*watch.safety, watch.criterion);
     let mut expert = PurePursuit::default();
     policy.reset();
     let mut expert_decisions = 0;
     let record = drive_with_camera_from(track, cfg, seed, start_s, renderer, |obs, input| {
         let policy_cmd = policy.steer(obs);
         let expert_cmd = expert.command(obs);
-        let predicted = classifier
-            .map(|c| c.predicts_unsafe(&input.rgb))
-            .transpose()?;
-        let verdict = rule.decide_with(&obs.frenet, policy_cmd, expert_cmd, predicted);
+        let predicted = match watch.criterion {
+            Criterion::Classifier => watch
+                .classifier
+                .map(|c| c.predicts_unsafe(&input.rgb))
+                .transpose()?,
+            _ => None,
+        };
+        let verdict = rule.decide_with(&Situation::of(obs), policy_cmd, expert_cmd, predicted);
         let s = Supervised {
             policy_cmd,
             expert_cmd,
@@ -152,9 +174,17 @@ pub struct CollectPlan {
     pub stop_s: Option<f64>,
 }
 
-/// Who decides that the policy is about to go wrong: the rule alone, or the rule with a
-/// learned classifier in place of asking the expert.
-pub type Watch<'a> = (&'a SafetyConfig, Option<&'a SafetyClassifier>);
+/// Who decides that the policy is about to go wrong: the limits of `safety` and the
+/// `criterion` (with its classifier, for [`Criterion::Classifier`]).
+#[derive(Clone, Copy)]
+pub struct Watch<'a> {
+    /// Limits and thresholds.
+    pub safety: &'a SafetyConfig,
+    /// What else makes the expert take over.
+    pub criterion: Criterion,
+    /// SafeDAgger's learned safety classifier, for [`Criterion::Classifier`].
+    pub classifier: Option<&'a SafetyClassifier>,
+}
 
 impl CollectPlan {
     /// The provenance of a sample kept at `obs`, labelled with the expert's command.
@@ -183,9 +213,12 @@ impl CollectPlan {
 }
 
 /// SafeDAgger's collection: drives `policy` under the safety rule and keeps the frames
-/// where the expert is in control plus each frame that triggered a takeover, labelled with
-/// the expert's command. Returns the run and how many samples it added.
-#[allow(clippy::too_many_arguments)]
+/// where the expert is in control (each takeover's trigger frame included: the expert's
+/// command is applied there), labelled with the expert's command. Returns the run and how many samples it added.
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the closed loop's parts, each distinct"
+)]
 pub fn collect_supervised(
     track: &Track,
     cfg: &SimConfig,
@@ -211,13 +244,9 @@ pub fn collect_supervised(
                 return Ok(false);
             }
             if s.verdict.control == InControl::Expert {
-                // The trigger frame was driven by the policy; the rest by the expert.
-                let driver = if s.verdict.takeover.is_some() {
-                    Controller::Policy
-                } else {
-                    Controller::Expert
-                };
-                writer.push(&input.rgb, &plan.sample(obs, s, driver, seed))?;
+                // The expert's command is applied from the trigger frame on: it is the
+                // expert's frame.
+                writer.push(&input.rgb, &plan.sample(obs, s, Controller::Expert, seed))?;
                 added += 1;
             }
             Ok(true)

@@ -150,6 +150,7 @@ fn every_algorithm_iterates_never_on_the_test_track_and_resume_equals_uninterrup
     let base = Dataset::open(&dataset_dir(&whole, Algorithm::Naive, 0)).unwrap();
     assert_eq!(base.len(), 60);
     assert!(base.samples().iter().all(|s| s.track == "short_curves"));
+    held_out_is_held_out(&whole, &cfg, &a);
 
     // Killed after one iteration, and mid-way through the second (a partial folder left
     // behind), then resumed: the same results, bit for bit.
@@ -177,6 +178,134 @@ fn every_algorithm_iterates_never_on_the_test_track_and_resume_equals_uninterrup
     assert!(err.to_string().contains("not empty"), "{err}");
     let _ = std::fs::remove_dir_all(&whole);
     let _ = std::fs::remove_dir_all(&killed);
+}
+
+/// Every dataset's Fisher and validation examples stay out of training (the base data's
+/// included), the reservoir holds training examples only, and the checkpoints say which
+/// examples each Fisher came from.
+fn held_out_is_held_out(dir: &Path, cfg: &ExperimentConfig, r: &Results) {
+    use lanekeep_imitation::experiment::Split;
+    use lanekeep_imitation::experiment::runner::split_path;
+    let split = |alg, i| {
+        let n = Dataset::open(&dataset_dir(dir, alg, i)).unwrap().len();
+        Split::load(&split_path(dir, alg, i), n).unwrap()
+    };
+    let info = |rel: &str| -> serde_json::Value {
+        serde_json::from_str::<serde_json::Value>(
+            &std::fs::read_to_string(dir.join(format!("{rel}.json"))).unwrap(),
+        )
+        .unwrap()["info"]
+            .clone()
+    };
+    // The base model trained on its split's training examples only; its Fisher on the
+    // held-out ones.
+    let b = split(Algorithm::Naive, 0);
+    assert_eq!(b.fisher.len(), cfg.ewc.fisher_samples);
+    assert!(!b.validation.is_empty());
+    let base_info = info("base/model");
+    assert_eq!(base_info["train_examples"], b.train.len());
+    assert_eq!(base_info["fisher_kind"], "output");
+    assert_eq!(base_info["ewc_anchors"][0]["dataset"], "base/data");
+    assert_eq!(
+        base_info["ewc_anchors"][0]["indices"],
+        serde_json::json!(b.fisher)
+    );
+    for it in &r.iterations {
+        let (alg, i) = (it.algorithm, it.iteration);
+        let s = split(alg, i);
+        let mut want_train = s.train.len();
+        let mut want_val = s.validation.len();
+        if alg.aggregates() {
+            for k in 0..i {
+                want_train += split(alg, k).train.len();
+                want_val += split(alg, k).validation.len();
+            }
+        }
+        if alg == Algorithm::EwcSdRehearsal {
+            want_train += cfg.rehearsal.capacity;
+        }
+        assert_eq!(it.train_examples, want_train, "{alg:?} iteration {i}");
+        assert_eq!(it.validation_examples, want_val, "{alg:?} iteration {i}");
+        assert_eq!(
+            s.fisher.len(),
+            if alg.uses_ewc() {
+                cfg.ewc.fisher_samples
+            } else {
+                0
+            }
+        );
+        let inf = info(&format!("algorithms/{}/iter-{i:02}/model", alg.as_str()));
+        if alg.uses_ewc() {
+            // One anchor per task so far (online EWC: one per task merged into its one).
+            let anchors = inf["ewc_anchors"].as_array().unwrap();
+            assert_eq!(anchors.len() as u32, i + 1, "{alg:?} iteration {i}");
+            let last = &anchors[i as usize];
+            assert_eq!(
+                last["dataset"],
+                format!("algorithms/{}/iter-{i:02}/data", alg.as_str())
+            );
+            assert_eq!(last["indices"], serde_json::json!(s.fisher));
+            // The penalty is recorded per epoch, and it acts once the weights move.
+            assert_eq!(it.ewc_penalty.len(), it.epochs);
+            assert_eq!(it.ewc_penalty_share.len(), it.epochs);
+            assert!(it.ewc_penalty.iter().all(|p| *p >= 0.0));
+            assert!(*it.ewc_penalty.last().unwrap() > 0.0);
+        } else {
+            assert!(it.ewc_penalty.is_empty());
+        }
+    }
+    // The reservoir references training examples only.
+    let state: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("algorithms/ewc_sd_rehearsal/state.json")).unwrap(),
+    )
+    .unwrap();
+    let items = state["reservoir"]["items"].as_array().unwrap();
+    assert_eq!(items.len(), cfg.rehearsal.capacity);
+    for item in items {
+        let (i, k) = (
+            item[0].as_u64().unwrap() as u32,
+            item[1].as_u64().unwrap() as usize,
+        );
+        assert!(
+            split(Algorithm::EwcSdRehearsal, i).train.contains(&k),
+            "the reservoir holds held-out example {k} of iteration {i}"
+        );
+    }
+}
+
+#[test]
+fn extra_tracks_are_evaluated_in_their_own_columns_and_never_collected_on() {
+    let mut cfg = ExperimentConfig::preset("tiny", &repo()).unwrap();
+    cfg.algorithms = vec![Algorithm::Naive];
+    cfg.iterations = 1;
+    cfg.evaluation.takeovers = false;
+    cfg.evaluation.extra_tracks = vec![repo().join("tests/fixtures/short_left.toml")];
+    let dir = tmp("extra");
+    let r = run_experiment(&dir, &cfg, Mode::Fresh, &quiet()).unwrap();
+    assert_eq!(r.extra_tracks, vec!["short_left".to_string()]);
+    assert!(!r.tracks.contains(&"short_left".to_string()));
+    for i in [0, 1] {
+        let extra: Vec<&RunResult> = r
+            .runs
+            .iter()
+            .filter(|x| x.iteration == i && x.track == "short_left")
+            .collect();
+        assert_eq!(extra.len(), cfg.evaluation.runs as usize, "iteration {i}");
+        assert!(extra.iter().all(|x| x.extra_track && !x.test_track));
+    }
+    let it = &r.iterations[0];
+    let main_finished = r
+        .runs
+        .iter()
+        .filter(|x| x.iteration == 1 && !x.extra_track)
+        .all(|x| x.finished);
+    assert_eq!(
+        it.all_finished, main_finished,
+        "extra tracks decide nothing"
+    );
+    let ds = Dataset::open(&dataset_dir(&dir, Algorithm::Naive, 1)).unwrap();
+    assert!(ds.samples().iter().all(|s| s.track != "short_left"));
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -243,6 +372,7 @@ fn phase_two_collects_on_training_curves_like_the_test_failure() {
             stem: lanekeep_imitation::experiment::config::stem(p),
             track: Track::load(p).unwrap(),
             test: *p == cfg.tracks.test,
+            extra: false,
         })
         .collect();
     // The model finished both training tracks and failed in the test track's sharp right.
@@ -251,6 +381,7 @@ fn phase_two_collects_on_training_curves_like_the_test_failure() {
         iteration: 1,
         track: t.stem.clone(),
         test_track: t.test,
+        extra_track: false,
         run: 1,
         seed: 1,
         distance_m: end_s,

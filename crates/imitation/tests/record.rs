@@ -35,6 +35,7 @@ fn record(dir: &Path, samples: u64) -> Track {
         iteration: 0,
         track_name: "short_straight".into(),
         max_runs: 10,
+        every: 1.0,
     };
     let mut ticks = 0;
     let s = record_expert(&t, &SimConfig::default(), &mut r, &mut w, &plan, |_| {

@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use candle_core::Device;
-use lanekeep_imitation::{InControl, PolicyDriver, SafetyConfig, drive_supervised};
+use lanekeep_imitation::{Criterion, InControl, PolicyDriver, SafetyConfig, drive_supervised};
 use lanekeep_policy::{Architecture, PilotNet};
 use lanekeep_render::{Backend, CameraConfig, Renderer, SceneConfig};
 use lanekeep_sim::{Constant, EndReason, SimConfig};
@@ -45,6 +45,7 @@ fn the_expert_rescues_a_bad_policy_and_the_takeovers_are_counted() {
         &mut r,
         &mut Constant(0.15),
         &SafetyConfig::default(),
+        Criterion::Supervisor,
         |obs, input, s| {
             assert_eq!(input.rgb.len(), 200 * 66 * 3);
             expert_frames += u64::from(s.verdict.control == InControl::Expert);
@@ -77,6 +78,7 @@ fn a_pilotnet_drives_from_camera_frames() {
         &mut r,
         &mut PolicyDriver::new(&net),
         &SafetyConfig::default(),
+        Criterion::Supervisor,
         |_, input, s| {
             // The command comes from this very frame.
             let p = f64::from(net.predict(&input.rgb).unwrap()[0]);
@@ -93,9 +95,16 @@ fn a_pilotnet_drives_from_camera_frames() {
 }
 
 #[test]
-fn collection_keeps_expert_frames_and_takeover_triggers() {
+fn collection_keeps_expert_frames_and_takeover_triggers_as_the_experts() {
     use lanekeep_imitation::{
         CollectPlan, Controller, Dataset, DatasetWriter, FrameShape, collect_supervised,
+        supervise::Watch,
+    };
+    let safety = SafetyConfig::default();
+    let watch = Watch {
+        safety: &safety,
+        criterion: Criterion::Supervisor,
+        classifier: None,
     };
     let t = fixture("short_curves");
     let mut r = renderer(&t);
@@ -125,7 +134,7 @@ fn collection_keeps_expert_frames_and_takeover_triggers() {
         3,
         &mut r,
         &mut Constant(0.15),
-        (&SafetyConfig::default(), None),
+        watch,
         &plan,
         &mut w,
     )
@@ -136,12 +145,13 @@ fn collection_keeps_expert_frames_and_takeover_triggers() {
         run.expert_decisions, added,
         "every expert-controlled decision is kept"
     );
-    let triggers = ds
-        .samples()
-        .iter()
-        .filter(|s| s.driver == Controller::Policy)
-        .count();
-    assert_eq!(triggers as u32, run.takeovers);
+    // The expert's command is applied from each takeover's trigger frame on: every kept
+    // frame is the expert's.
+    assert!(run.takeovers >= 2, "takeovers {}", run.takeovers);
+    assert!(
+        ds.samples().iter().all(|s| s.driver == Controller::Expert),
+        "a kept frame is labelled as the policy's"
+    );
     for s in ds.samples() {
         assert_eq!(
             (s.track.as_str(), s.iteration, s.run),
@@ -168,7 +178,7 @@ fn collection_keeps_expert_frames_and_takeover_triggers() {
         3,
         &mut r,
         &mut Constant(0.15),
-        (&SafetyConfig::default(), None),
+        watch,
         &small,
         &mut w2,
     )
@@ -179,7 +189,7 @@ fn collection_keeps_expert_frames_and_takeover_triggers() {
 
 #[test]
 fn a_safety_classifier_replaces_the_disagreement_criterion() {
-    use lanekeep_imitation::{SafetyClassifier, Trigger, drive_supervised_from};
+    use lanekeep_imitation::{SafetyClassifier, Trigger, drive_supervised_from, supervise::Watch};
     use lanekeep_sim::PurePursuit;
     let t = fixture("short_straight");
     let mut r = renderer(&t);
@@ -195,7 +205,15 @@ fn a_safety_classifier_replaces_the_disagreement_criterion() {
             0.0,
             &mut r,
             &mut PurePursuit::default(),
-            (&safety, classifier),
+            Watch {
+                safety: &safety,
+                criterion: if classifier.is_some() {
+                    Criterion::Classifier
+                } else {
+                    Criterion::Disagreement
+                },
+                classifier,
+            },
             |_, _, s| {
                 triggers.extend(s.verdict.takeover);
                 Ok(true)

@@ -64,7 +64,8 @@ pub fn load_results(dir: &Path) -> Result<Results> {
     })
 }
 
-/// The first iteration at which `a` finished every run on every track.
+/// The first iteration at which `a` finished every run on every track (the training
+/// tracks and the test track; extra evaluation tracks do not count).
 pub fn first_all_finished(r: &Results, a: Algorithm) -> Option<u32> {
     let mut its: Vec<u32> = r
         .runs
@@ -77,7 +78,7 @@ pub fn first_all_finished(r: &Results, a: Algorithm) -> Option<u32> {
     its.into_iter().find(|&i| {
         r.runs
             .iter()
-            .filter(|x| x.algorithm == a && x.iteration == i)
+            .filter(|x| x.algorithm == a && x.iteration == i && !x.extra_track)
             .all(|x| x.finished)
     })
 }
@@ -310,6 +311,11 @@ pub fn write_report(dir: &Path) -> Result<Written> {
         }
     }
 
+    write_atomic(
+        &out.join("fidelity.md"),
+        crate::fidelity::fidelity_md(&r, cfg.as_ref()).as_bytes(),
+    )?;
+    w.files.push("fidelity.md".into());
     let summary = summary_md(&r, cfg.as_ref(), takeovers.is_some(), &maps);
     write_atomic(&out.join("summary.md"), summary.as_bytes())?;
     w.files.push("summary.md".into());
@@ -378,6 +384,7 @@ pub fn summary_md(
     s.push_str(&completion_table(r).markdown);
     s.push_str("\n![Mean test-track completion per iteration](completion.png)\n\n");
     s.push_str("## Tables\n\n");
+    s.push_str("- Against the thesis, algorithm by algorithm: [fidelity.md](fidelity.md)\n");
     for &a in &r.algorithms {
         s.push_str(&format!(
             "- {}: distance driven per run: [distance-{n}.md](distance-{n}.md) ([CSV](distance-{n}.csv))\n",

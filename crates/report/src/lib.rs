@@ -7,6 +7,8 @@
 //! - [`experiment`]: `lanekeep report DIR`: all of the above into `DIR/report/`, with
 //!   `summary.md` to open first.
 //! - [`golden`]: comparing distance tables with committed golden files.
+//! - [`thesis`] and [`fidelity`]: the thesis's tables as data, and `fidelity.md`, an
+//!   experiment read against them.
 //!
 //! Every file is written atomically ([`write_atomic`]), so a crash never leaves a
 //! half-written file in place of a good one.
@@ -15,11 +17,13 @@
 mod canvas;
 pub mod error;
 pub mod experiment;
+pub mod fidelity;
 pub mod figures;
 pub mod fsutil;
 pub mod golden;
 pub mod map;
 pub mod tables;
+pub mod thesis;
 
 pub use error::{ReportError, Result};
 pub use experiment::{load_results, write_report};

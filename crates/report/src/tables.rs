@@ -77,15 +77,32 @@ fn yes_no(b: bool) -> String {
     if b { "yes" } else { "no" }.into()
 }
 
-/// Tables 4.1-4.4: `a`'s distance driven and finished, per iteration, run and track.
+/// Every track with its own columns: training tracks, the test track, then the extra
+/// evaluation tracks (marked "extra:" in Markdown headers).
+fn all_tracks(r: &Results) -> impl Iterator<Item = &String> {
+    r.tracks.iter().chain(&r.extra_tracks)
+}
+
+fn column(r: &Results, t: &str) -> String {
+    if r.extra_tracks.iter().any(|e| e == t) {
+        format!("extra: {t}")
+    } else {
+        t.to_string()
+    }
+}
+
+/// Tables 4.1-4.4: `a`'s distance driven and finished, per iteration, run and track
+/// (extra evaluation tracks in their own columns after the test track).
 pub fn distance_table(r: &Results, a: Algorithm) -> Table {
     let mut header = vec!["Iteration".to_string(), "Run".to_string()];
     let mut csv_header = vec!["iteration".to_string(), "run".to_string()];
-    for t in &r.tracks {
+    for t in all_tracks(r) {
+        let t = &column(r, t);
+        let c = t.replace("extra: ", "extra_");
         header.push(format!("{t} distance (m)"));
         header.push(format!("{t} finished"));
-        csv_header.push(format!("{t}_distance_m"));
-        csv_header.push(format!("{t}_finished"));
+        csv_header.push(format!("{c}_distance_m"));
+        csv_header.push(format!("{c}_finished"));
     }
     let mut rows = Vec::new();
     let mut csv_rows = Vec::new();
@@ -99,7 +116,7 @@ pub fn distance_table(r: &Results, a: Algorithm) -> Table {
             };
             let mut row = vec![label, run.to_string()];
             let mut crow = vec![it.to_string(), run.to_string()];
-            for t in &r.tracks {
+            for t in all_tracks(r) {
                 match runs_of(r, a, it).find(|x| x.run == run && &x.track == t) {
                     Some(x) => {
                         row.push(format!("{:.1}", x.distance_m));
@@ -319,15 +336,17 @@ pub fn takeover_table(r: &Results) -> Option<Table> {
         return None;
     }
     let mut header = vec!["Algorithm".to_string(), "Iteration".to_string()];
-    header.extend(r.tracks.iter().cloned());
+    header.extend(all_tracks(r).map(|t| column(r, t)));
     let mut csv_header = vec!["algorithm".into(), "iteration".into(), "run".into()];
-    csv_header.extend(r.tracks.iter().map(|t| format!("{t}_takeovers")));
+    csv_header.extend(
+        all_tracks(r).map(|t| format!("{}_takeovers", column(r, t).replace("extra: ", "extra_"))),
+    );
     let mut rows = Vec::new();
     let mut csv_rows = Vec::new();
     for &a in &r.algorithms {
         for it in run_iterations(r, a) {
             let mut row = vec![a.label().to_string(), it.to_string()];
-            for t in &r.tracks {
+            for t in all_tracks(r) {
                 let v: Vec<String> = runs_of(r, a, it)
                     .filter(|x| &x.track == t)
                     .map(|x| x.takeovers.map_or("N/A".into(), |k| k.to_string()))
@@ -338,7 +357,7 @@ pub fn takeover_table(r: &Results) -> Option<Table> {
             let runs: BTreeSet<u32> = runs_of(r, a, it).map(|x| x.run).collect();
             for run in runs {
                 let mut c = vec![a.as_str().to_string(), it.to_string(), run.to_string()];
-                for t in &r.tracks {
+                for t in all_tracks(r) {
                     c.push(
                         runs_of(r, a, it)
                             .find(|x| x.run == run && &x.track == t)

@@ -20,6 +20,7 @@ fn run(a: Algorithm, it: u32, track: usize, r: u32, dist: f64) -> RunResult {
         iteration: it,
         track: name.into(),
         test_track: track == 1,
+        extra_track: false,
         run: r,
         seed: 1,
         distance_m: dist,
@@ -50,6 +51,8 @@ fn iteration(a: Algorithm, it: u32, samples: u64) -> IterationResult {
         validation_examples: 40,
         epochs: 28,
         validation_mse: 0.001 * f64::from(it),
+        ewc_penalty: Vec::new(),
+        ewc_penalty_share: Vec::new(),
         current_data_mse: 0.002,
         previous_data_mse: 0.01 * f64::from(it),
         kept_examples: 100 * u64::from(it),
@@ -100,6 +103,7 @@ fn results() -> Results {
         adapter: "test".into(),
         algorithms: vec![sd, ewc, Algorithm::Naive],
         tracks: vec!["train1".into(), "test".into()],
+        extra_tracks: Vec::new(),
         base: None,
         runs,
         iterations: vec![
@@ -253,4 +257,56 @@ fn charts_are_written_as_png_and_svg() {
     let bad = write_chart(&cost, 700, 480, &dir.join("x.gif")).unwrap_err();
     assert!(bad.to_string().contains("x.gif"));
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn extra_tracks_get_their_own_columns_and_do_not_decide_finishing() {
+    let mut r = results();
+    r.extra_tracks = vec!["bonus".into()];
+    // SafeDAGGER fails the extra track at iteration 3, where it finished everything else.
+    for run_no in 1..=2 {
+        let mut x = run(Algorithm::Safedagger, 3, 0, run_no, 10.0);
+        x.track = "bonus".into();
+        x.extra_track = true;
+        r.runs.push(x);
+    }
+    let t = distance_table(&r, Algorithm::Safedagger);
+    assert!(
+        t.csv
+            .lines()
+            .next()
+            .unwrap()
+            .ends_with("test_distance_m,test_finished,extra_bonus_distance_m,extra_bonus_finished"),
+        "{}",
+        t.csv
+    );
+    assert!(
+        t.csv.contains("3,1,1000.0,yes,500.0,yes,10.0,no"),
+        "{}",
+        t.csv
+    );
+    assert!(t.markdown.contains("extra: bonus distance (m)"));
+    assert_eq!(
+        lanekeep_report::experiment::first_all_finished(&r, Algorithm::Safedagger),
+        Some(3)
+    );
+}
+
+#[test]
+fn the_fidelity_report_puts_the_thesis_beside_the_experiment() {
+    let r = results();
+    let md = lanekeep_report::fidelity::fidelity_md(&r, None);
+    // SafeDAGGER: the thesis finished everything at iteration 4, this one at 3.
+    assert!(md.contains("| SafeDAGGER | 4 | 3 |"), "{md}");
+    // Iteration 3 side by side: the thesis's failures at 204 m, its MSE and samples, and
+    // ours (no failure, 100 %).
+    assert!(
+        md.contains("| 3 | 11 % | 100 % | 204.4, 204.5, 204.4 | - | 0.00247 | 0.00300 / 0.03000 | 430 | 410 |"),
+        "{md}"
+    );
+    // EWC-SD's ten iterations are listed although this experiment ran three.
+    assert!(md.contains("| 10 | 87 % | N/A |"), "{md}");
+    // Naive is in the list but ran nothing: its thesis rows are there, ours N/A.
+    assert!(md.contains("## Naive (thesis table 4.1)"));
+    assert!(md.contains("config.toml could not be read"));
 }

@@ -9,9 +9,11 @@ use lanekeep_policy::{
 };
 use lanekeep_sim::seed;
 
-use super::iteration::{examples_of, fisher_split, select};
+use super::config::Coverage;
+use super::iteration::{examples_of, select};
 use super::results::{BaseResult, RunResult};
 use super::runner::{Ctx, Progress, Stage, finished_summary, io, read_json, remove_dir};
+use super::split::Split;
 use super::workers::{evaluate, with_renderer, write_trajectories};
 use crate::dataset::{Dataset, DatasetWriter, FrameShape};
 use crate::error::Result;
@@ -48,6 +50,10 @@ pub(super) fn ensure_base(ctx: &Ctx<'_>) -> Result<BaseState> {
         iteration: 0,
         track_name: bt.stem.clone(),
         max_runs: 50,
+        every: match cfg.base.coverage {
+            Coverage::Lap => RecordPlan::lap_stride(&bt.track, &cfg.sim, cfg.base.samples),
+            Coverage::Start => 1.0,
+        },
     };
     with_renderer(&bt.track, &cfg.camera, cfg.backend, |r| {
         record_expert(&bt.track, &cfg.sim, r, &mut writer, &plan, |n| {
@@ -58,7 +64,18 @@ pub(super) fn ensure_base(ctx: &Ctx<'_>) -> Result<BaseState> {
     let record_s = t0.elapsed().as_secs_f64();
 
     let ds = Dataset::open(&data_dir)?;
-    let (frames, labels) = examples_of(&ds, None)?;
+    // The Fisher examples are held out whether or not an EWC algorithm runs, so that one
+    // base model serves every configuration.
+    let split = Split::new(
+        ds.len(),
+        cfg.ewc.fisher_samples,
+        cfg.train.validation_fraction,
+        seed::derive(cfg.seed, "base/split"),
+    );
+    split.save(&bdir.join("split.json"))?;
+    let (all_frames, all_labels) = examples_of(&ds, None)?;
+    let (frames, labels) = select(&all_frames, &all_labels, &split.train);
+    let (vframes, vlabels) = select(&all_frames, &all_labels, &split.validation);
     let net = PilotNet::new(
         Architecture::default(),
         seed::derive(cfg.seed, "base/init"),
@@ -71,11 +88,16 @@ pub(super) fn ensure_base(ctx: &Ctx<'_>) -> Result<BaseState> {
             frames: &frames,
             labels: &labels,
         },
+        &Examples {
+            frames: &vframes,
+            labels: &vlabels,
+        },
         epochs,
         "base/train",
         None,
         (None, 0),
     )?;
+    write_json_atomic(&bdir.join("train.json"), &report)?;
     // SafeDAgger's safety classifier for the base model, when the config uses one.
     ctx.train_classifier(
         &net,
@@ -91,12 +113,7 @@ pub(super) fn ensure_base(ctx: &Ctx<'_>) -> Result<BaseState> {
     let mut fisher_s = 0.0;
     let ewc = if cfg.algorithms.iter().any(|a| a.uses_ewc()) {
         let t = Instant::now();
-        let (idx, _) = fisher_split(
-            ds.len(),
-            cfg.ewc.fisher_samples,
-            seed::derive(cfg.seed, "base/fisher"),
-        );
-        let (f, l) = select(&frames, &labels, &idx);
+        let (f, l) = select(&all_frames, &all_labels, &split.fisher);
         ctx.stage(None, 0, Stage::Fisher, 0, 1);
         let fisher = diagonal_fisher(&net, &f, &l, cfg.ewc.fisher)?;
         let mut e = Ewc::new(cfg.ewc.lambda, EwcMode::PerTask)?;
@@ -106,12 +123,18 @@ pub(super) fn ensure_base(ctx: &Ctx<'_>) -> Result<BaseState> {
     } else {
         None
     };
+    drop(all_frames);
+    let anchors: Vec<serde_json::Value> = ewc
+        .iter()
+        .map(|_| serde_json::json!({"dataset": "base/data", "indices": split.fisher}))
+        .collect();
     save_checkpoint(
         &bdir.join("model"),
         &net,
         ewc.as_ref(),
         serde_json::json!({"experiment": cfg.name, "iteration": 0, "samples": ds.len(),
-            "epochs": epochs, "seed": cfg.seed}),
+            "train_examples": split.train.len(), "epochs": epochs, "seed": cfg.seed,
+            "fisher_kind": cfg.ewc.fisher, "ewc_anchors": anchors}),
     )?;
     let t = Instant::now();
     let evals = evaluate(cfg, &ctx.tracks, &net, cfg.algorithms[0], 0, &|d, n| {

@@ -60,7 +60,7 @@ fn plan_legs(
     let failing: Vec<usize> = tracks
         .iter()
         .enumerate()
-        .filter(|(_, t)| !t.test)
+        .filter(|(_, t)| t.is_training())
         .filter(|(_, t)| previous.iter().any(|r| r.track == t.stem && !r.finished))
         .map(|(i, _)| i)
         .collect();
@@ -82,8 +82,11 @@ fn plan_legs(
         .filter(|r| r.test_track && !r.finished)
         .map(|r| r.end_s_m)
         .min_by(f64::total_cmp)?;
-    let train: Vec<(usize, &NamedTrack)> =
-        tracks.iter().enumerate().filter(|(_, t)| !t.test).collect();
+    let train: Vec<(usize, &NamedTrack)> = tracks
+        .iter()
+        .enumerate()
+        .filter(|(_, t)| t.is_training())
+        .collect();
     let refs: Vec<&lanekeep_track::Track> = train.iter().map(|(_, t)| &t.track).collect();
     let c = &cfg.collection;
     let mut legs: Vec<Leg> = similar_stretches(&test.track, fail_s, &refs, c.lead_m)
@@ -121,7 +124,10 @@ pub fn needs_data(cfg: &ExperimentConfig, tracks: &[NamedTrack], previous: &[Run
 /// iteration's model) into `writer`, given that model's evaluation `previous`.
 /// `beta` is DAgger's expert share; `classifier`, when given, replaces the safety rule's
 /// disagreement criterion. `progress(samples, budget)` after every run.
-#[allow(clippy::too_many_arguments)]
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the closed loop's parts, each distinct"
+)]
 pub fn collect(
     cfg: &ExperimentConfig,
     tracks: &[NamedTrack],
@@ -134,7 +140,11 @@ pub fn collect(
     writer: &mut DatasetWriter,
     progress: &(dyn Fn(u64, u64) + Sync),
 ) -> Result<Collected> {
-    let watch = (&cfg.safety, classifier);
+    let watch = Watch {
+        safety: &cfg.safety,
+        criterion: cfg.collection.safety.criterion(),
+        classifier,
+    };
     let (phase, legs) = plan_legs(cfg, tracks, previous)
         .ok_or_else(|| ImitationError::Config("nothing to collect: every run finished".into()))?;
     let c = &cfg.collection;
@@ -158,9 +168,9 @@ pub fn collect(
         let leg = legs[out.runs as usize % legs.len()];
         out.runs += 1;
         let nt = &tracks[leg.track];
-        if nt.test {
+        if !nt.is_training() {
             return Err(ImitationError::Config(
-                "internal error: a collection leg on the test track".into(),
+                "internal error: a collection leg on the test track or an extra track".into(),
             ));
         }
         // Iteration 1 starts from the one base model: as in the thesis, every
@@ -246,7 +256,10 @@ fn perturbed<D: Driver>(d: D, leg: &Leg, cfg: &ExperimentConfig, run_seed: u64) 
 /// safety rule as the others (so a run covers the whole track instead of ending at the
 /// first mistake), and every `stride`-th frame is kept with the expert's label, whoever
 /// steered.
-#[allow(clippy::too_many_arguments)]
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the closed loop's parts, each distinct"
+)]
 fn collect_mixture(
     cfg: &ExperimentConfig,
     nt: &NamedTrack,

@@ -12,10 +12,12 @@
 //! train = ["../../tracks/train1.toml", "../../tracks/train2.toml"]
 //! test = "../../tracks/test.toml"  # evaluated on, never collected on
 //!
-//! [base]        samples = 901, track = 0 (index into train)
+//! [base]        samples = 901, track = 0 (index into train), coverage = "lap" | "start"
 //! [collection]  budget = 450 new samples per iteration, max_runs, phase-two settings,
-//!               safety = "rule" | "classifier" (SafeDAgger's learned safety policy)
-//! [evaluation]  runs = 3 per track, takeovers = true (a supervised run per run)
+//!               safety = "supervisor" (time to line crossing) | "rule" (SafeDAgger's
+//!               tau rule) | "classifier" (SafeDAgger's learned safety policy)
+//! [evaluation]  runs = 3 per track, takeovers = true (a supervised run per run),
+//!               extra_tracks = [] (evaluated only: own columns, no stopping rule)
 //! [train]       the policy's TrainConfig (epochs 28, batch 50, lr 1e-4, l2 1e-4, ...)
 //! [aggregate]   epochs = 75 for SafeDAGGER and DAgger (they retrain on all data)
 //! [ewc]         lambda 5000, fisher_samples 80, fisher "output", online_gamma 0.9
@@ -35,7 +37,7 @@ use lanekeep_sim::SimConfig;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ImitationError, Result};
-use crate::safety::SafetyConfig;
+use crate::safety::{Criterion, SafetyConfig};
 
 /// The algorithms compared, all starting from one base model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -115,6 +117,19 @@ pub struct TracksConfig {
     pub test: PathBuf,
 }
 
+/// Where along the base track the expert's demonstrations are kept.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Coverage {
+    /// Evenly spread over one whole lap (one decision in about 1.9 for 901 samples on
+    /// train1): the thesis's expert drove "around the first training track".
+    #[default]
+    Lap,
+    /// Every decision from the start until there are enough (901 samples: the first
+    /// ~1,000 m of train1's 1,925).
+    Start,
+}
+
 /// The base model's data.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -125,6 +140,8 @@ pub struct BaseConfig {
     pub track: usize,
     /// Epochs of the base model's behaviour cloning (default: `train.epochs`).
     pub epochs: Option<usize>,
+    /// Where along the track the samples are kept.
+    pub coverage: Coverage,
 }
 
 impl Default for BaseConfig {
@@ -133,29 +150,55 @@ impl Default for BaseConfig {
             samples: 901,
             track: 0,
             epochs: None,
+            coverage: Coverage::Lap,
         }
     }
 }
 
-/// Who decides, while collecting, that the policy is about to go wrong.
+/// Who decides, while collecting, that the policy is about to go wrong (the lane and
+/// heading limits of `[safety]` apply in every mode).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SafetyMode {
-    /// The rule: lane and heading limits, and the policy disagreeing with the expert for
-    /// `k` decisions.
+    /// The thesis's stand-in for its human: the expert takes over when the car is about
+    /// to cross a lane line (time to line crossing under `safety.ttc_s`).
     #[default]
+    Supervisor,
+    /// The original SafeDAgger's safety policy, asking the expert: the policy disagreeing
+    /// with the expert by more than `safety.tau` for `safety.k` decisions.
     Rule,
-    /// The original SafeDAgger's learned safety classifier replaces the disagreement
-    /// criterion (the lane and heading limits stay). One is trained after every policy.
+    /// The original SafeDAgger's learned safety classifier predicts that disagreement
+    /// from the frame alone. One is trained after every policy.
     Classifier,
+}
+
+impl SafetyMode {
+    /// The criterion collection runs use.
+    pub fn criterion(self) -> Criterion {
+        match self {
+            SafetyMode::Supervisor => Criterion::Supervisor,
+            SafetyMode::Rule => Criterion::Disagreement,
+            SafetyMode::Classifier => Criterion::Classifier,
+        }
+    }
+
+    /// The criterion the evaluation's takeover counts use: the collection's, with the
+    /// classifier's mode counted by the rule it learns.
+    pub fn evaluation_criterion(self) -> Criterion {
+        match self {
+            SafetyMode::Classifier => Criterion::Disagreement,
+            m => m.criterion(),
+        }
+    }
 }
 
 /// How each iteration's data is gathered.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CollectionConfig {
-    /// The rule or SafeDAgger's learned classifier (evaluation's takeover counts always
-    /// use the rule).
+    /// The supervisor, SafeDAgger's rule or its learned classifier (evaluation's
+    /// takeover counts use the supervisor or the rule, see
+    /// [`SafetyMode::evaluation_criterion`]).
     pub safety: SafetyMode,
     /// The classifier's output above which it calls the policy unsafe.
     pub classifier_threshold: f64,
@@ -180,7 +223,7 @@ pub struct CollectionConfig {
 impl Default for CollectionConfig {
     fn default() -> Self {
         Self {
-            safety: SafetyMode::Rule,
+            safety: SafetyMode::Supervisor,
             classifier_threshold: 0.5,
             budget: 450,
             max_runs: 30,
@@ -195,7 +238,7 @@ impl Default for CollectionConfig {
 }
 
 /// The evaluation protocol.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EvalConfig {
     /// Runs per track per iteration (seeded perturbations differ per run).
@@ -203,6 +246,10 @@ pub struct EvalConfig {
     /// Also drive each run under the safety rule and count the expert's takeovers needed
     /// to get through the whole track.
     pub takeovers: bool,
+    /// More tracks driven in every evaluation round and reported in their own columns,
+    /// but never collected on and never part of the stopping rule or the headline (held-out
+    /// generalisation tracks; paths relative to the config file).
+    pub extra_tracks: Vec<PathBuf>,
 }
 
 impl Default for EvalConfig {
@@ -210,6 +257,7 @@ impl Default for EvalConfig {
         Self {
             runs: 3,
             takeovers: true,
+            extra_tracks: Vec::new(),
         }
     }
 }
@@ -357,7 +405,7 @@ pub struct ExperimentConfig {
 }
 
 /// The presets shipped in `assets/experiments/`.
-pub const PRESETS: [(&str, &str); 3] = [
+pub const PRESETS: [(&str, &str); 5] = [
     (
         "quick",
         include_str!("../../../../assets/experiments/quick.toml"),
@@ -365,6 +413,14 @@ pub const PRESETS: [(&str, &str); 3] = [
     (
         "paper",
         include_str!("../../../../assets/experiments/paper.toml"),
+    ),
+    (
+        "paper-plus",
+        include_str!("../../../../assets/experiments/paper-plus.toml"),
+    ),
+    (
+        "extrapolation",
+        include_str!("../../../../assets/experiments/extrapolation.toml"),
     ),
     (
         "tiny",
@@ -389,10 +445,11 @@ impl ExperimentConfig {
             } else {
                 base_dir.join(p)
             };
-            std::path::absolute(&joined).unwrap_or(joined)
+            lexically_normal(&std::path::absolute(&joined).unwrap_or(joined))
         };
         cfg.tracks.train = cfg.tracks.train.iter().map(resolve).collect();
         cfg.tracks.test = resolve(&cfg.tracks.test);
+        cfg.evaluation.extra_tracks = cfg.evaluation.extra_tracks.iter().map(resolve).collect();
         cfg.validate().map_err(|reason| ImitationError::Dataset {
             path: path.to_path_buf(),
             reason,
@@ -509,9 +566,12 @@ impl ExperimentConfig {
                 e.fisher_samples, c.budget
             ));
         }
-        if ewc_used && e.fisher_samples as u64 > self.base.samples {
+        // The base data's Fisher examples are always held out (one base model serves
+        // every algorithm): at least half of it must be left to train on.
+        if 2 * e.fisher_samples as u64 > self.base.samples {
             return Err(format!(
-                "ewc.fisher_samples ({}) exceeds base.samples ({})",
+                "ewc.fisher_samples ({}) is more than half of base.samples ({}): the base \
+                 data's Fisher examples are held out of its training",
                 e.fisher_samples, self.base.samples
             ));
         }
@@ -536,10 +596,11 @@ impl ExperimentConfig {
         Ok(())
     }
 
-    /// Training tracks then the test track.
+    /// Training tracks, the test track, then the extra evaluation tracks.
     pub fn track_paths(&self) -> Vec<PathBuf> {
         let mut v = self.tracks.train.clone();
         v.push(self.tracks.test.clone());
+        v.extend(self.evaluation.extra_tracks.iter().cloned());
         v
     }
 
@@ -547,6 +608,25 @@ impl ExperimentConfig {
     pub fn to_toml(&self) -> String {
         toml::to_string(self).unwrap_or_else(|e| format!("# cannot serialise the config: {e}\n"))
     }
+}
+
+/// `p` with `.` and `..` components resolved lexically (`/a/b/../c` is `/a/c`), so that
+/// saved configs and reports show plain paths.
+fn lexically_normal(p: &Path) -> PathBuf {
+    use std::path::Component;
+    let mut out = PathBuf::new();
+    for c in p.components() {
+        match c {
+            Component::CurDir => {}
+            Component::ParentDir => {
+                if !out.pop() {
+                    out.push(c);
+                }
+            }
+            other => out.push(other),
+        }
+    }
+    out
 }
 
 /// A track's name in results: its file stem.

@@ -12,15 +12,15 @@ use lanekeep_policy::{
     load_checkpoint, save_checkpoint,
 };
 use lanekeep_sim::seed;
-use rand::SeedableRng;
-use rand::seq::SliceRandom;
 
 use super::collect::collect;
 use super::config::Algorithm;
 use super::results::{AlgorithmState, IterationResult, RunResult, Timing};
 use super::runner::{
-    Ctx, Stage, dataset_dir, finished_counts, io, iteration_dir, model_path, remove_dir,
+    Ctx, Stage, dataset_dir, finished_counts, io, iteration_dir, model_path, relative, remove_dir,
+    split_path,
 };
+use super::split::Split;
 use super::workers::{evaluate, write_trajectories};
 use crate::dataset::{Dataset, DatasetWriter, FrameShape};
 use crate::error::{ImitationError, Result};
@@ -53,17 +53,6 @@ pub(super) fn select(frames: &[u8], labels: &[f32], idx: &[usize]) -> (Vec<u8>, 
 
 fn mse_on(net: &PilotNet, frames: &[u8], labels: &[f32]) -> Result<f64> {
     Ok(evaluate_mse(net, &Examples { frames, labels }, 100)?)
-}
-
-/// Indices of `n` examples chosen for the Fisher out of `len`, sorted; the rest.
-pub(super) fn fisher_split(len: usize, n: usize, stream_seed: u64) -> (Vec<usize>, Vec<usize>) {
-    let mut order: Vec<usize> = (0..len).collect();
-    order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(stream_seed));
-    let (a, b) = order.split_at(n.min(len));
-    let (mut a, mut b) = (a.to_vec(), b.to_vec());
-    a.sort_unstable();
-    b.sort_unstable();
-    (a, b)
 }
 
 /// Runs iteration `i` of `a` and appends its results to `state`.
@@ -119,9 +108,10 @@ pub(super) fn run_iteration(
         )));
     }
 
-    // The training set.
+    // The split: this iteration's Fisher examples (EWC algorithms) and validation
+    // examples are held out of all training, now and later.
     let uses_ewc = a.uses_ewc();
-    let (fisher_idx, train_idx) = if uses_ewc {
+    let n_fisher = if uses_ewc {
         // A short collection (max_runs spent before the budget) still leaves half to train on.
         let n = cfg.ewc.fisher_samples.min(new.len() / 2).max(1);
         if n < cfg.ewc.fisher_samples {
@@ -132,35 +122,60 @@ pub(super) fn run_iteration(
                 "only {n} examples set aside for the Fisher"
             );
         }
-        fisher_split(new.len(), n, seed::derive(cfg.seed, &label("fisher")))
+        n
     } else {
-        (Vec::new(), (0..new.len()).collect())
+        0
     };
-    // The new data is read once; the training and Fisher sets are taken from memory.
+    let split = Split::new(
+        new.len(),
+        n_fisher,
+        cfg.train.validation_fraction,
+        seed::derive(cfg.seed, &label("split")),
+    );
+    split.save(&work.join("split.json"))?;
+    // The new data is read once; the training, validation and Fisher sets are taken from
+    // memory.
     let (new_frames, new_labels) = examples_of(&new, None)?;
-    let (mut frames, mut labels) = select(&new_frames, &new_labels, &train_idx);
+    let (mut frames, mut labels) = select(&new_frames, &new_labels, &split.train);
+    let (mut vframes, mut vlabels) = select(&new_frames, &new_labels, &split.validation);
     let mut kept_examples = 0u64;
     if a.aggregates() {
         for k in 0..i {
             let ds = Dataset::open(&dataset_dir(dir, a, k))?;
+            let sk = Split::load(&split_path(dir, a, k), ds.len())?;
             let (f, l) = examples_of(&ds, None)?;
-            frames.extend_from_slice(&f);
-            labels.extend_from_slice(&l);
+            let (tf, tl) = select(&f, &l, &sk.train);
+            frames.extend_from_slice(&tf);
+            labels.extend_from_slice(&tl);
+            let (vf, vl) = select(&f, &l, &sk.validation);
+            vframes.extend_from_slice(&vf);
+            vlabels.extend_from_slice(&vl);
         }
-        kept_examples = labels.len() as u64;
+        kept_examples = (labels.len() + vlabels.len()) as u64;
     }
     if a == Algorithm::EwcSdRehearsal {
-        let res = state.reservoir.get_or_insert_with(|| {
+        if state.reservoir.is_none() {
+            // The reservoir starts from the base data's training examples.
+            let base_ds = Dataset::open(&dataset_dir(dir, a, 0))?;
+            let base_split = Split::load(&split_path(dir, a, 0), base_ds.len())?;
             let mut r = Reservoir::new(cfg.rehearsal.capacity, seed::derive(cfg.seed, "rehearsal"));
-            r.extend((0..ctx.base.result.samples as u32).map(|k| (0u32, k)));
-            r
-        });
+            r.extend(base_split.train.iter().map(|&k| (0u32, k as u32)));
+            state.reservoir = Some(r);
+        }
+        let res = state.reservoir.as_ref().expect("just made");
         let mut by_iter: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
         for &(it, k) in res.items() {
             by_iter.entry(it).or_default().push(k as usize);
         }
         for (it, idx) in by_iter {
             let ds = Dataset::open(&dataset_dir(dir, a, it))?;
+            let sk = Split::load(&split_path(dir, a, it), ds.len())?;
+            if let Some(k) = idx.iter().find(|k| sk.train.binary_search(k).is_err()) {
+                return Err(ImitationError::Dataset {
+                    path: split_path(dir, a, it),
+                    reason: format!("the reservoir holds example {k}, which is held out"),
+                });
+            }
             let (f, l) = examples_of(&ds, Some(&idx))?;
             frames.extend_from_slice(&f);
             labels.extend_from_slice(&l);
@@ -204,11 +219,17 @@ pub(super) fn run_iteration(
             frames: &frames,
             labels: &labels,
         },
+        &Examples {
+            frames: &vframes,
+            labels: &vlabels,
+        },
         epochs,
         &label("train"),
         ewc.as_ref(),
         (Some(a), i),
     )?;
+    drop(vframes);
+    crate::fsutil::write_json_atomic(&work.join("train.json"), &report)?;
     let classifier_unsafe_share = ctx.train_classifier(
         &net,
         &Examples {
@@ -227,29 +248,49 @@ pub(super) fn run_iteration(
     if let Some(e) = ewc.as_mut() {
         let t = Instant::now();
         ctx.stage(Some(a), i, Stage::Fisher, 0, 1);
-        let (f, l) = select(&new_frames, &new_labels, &fisher_idx);
+        let (f, l) = select(&new_frames, &new_labels, &split.fisher);
         let fisher = diagonal_fisher(&net, &f, &l, cfg.ewc.fisher)?;
         e.consolidate(&net, fisher)?;
         fisher_s = t.elapsed().as_secs_f64();
     }
     if let Some(res) = state.reservoir.as_mut() {
-        res.extend((0..new.len() as u32).map(|k| (i, k)));
+        // Only examples that may be trained on are offered to the reservoir.
+        res.extend(split.train.iter().map(|&k| (i, k as u32)));
         kept_examples = res.items().len() as u64;
     }
 
-    // Forgetting: MSE on this iteration's data and on the previous one's.
+    // Forgetting: MSE on all of this iteration's data, and on the previous dataset's
+    // held-out validation examples (all of it when it has none).
     let current_data_mse = mse_on(&net, &new_frames, &new_labels)?;
     drop(new_frames);
-    let (prev_frames, prev_labels) =
-        examples_of(&Dataset::open(&dataset_dir(dir, a, i - 1))?, None)?;
+    let prev_ds = Dataset::open(&dataset_dir(dir, a, i - 1))?;
+    let prev_split = Split::load(&split_path(dir, a, i - 1), prev_ds.len())?;
+    let held_out = (!prev_split.validation.is_empty()).then_some(&prev_split.validation[..]);
+    let (prev_frames, prev_labels) = examples_of(&prev_ds, held_out)?;
     let previous_data_mse = mse_on(&net, &prev_frames, &prev_labels)?;
     drop(prev_frames);
+    // Where each anchor's Fisher came from, for outside checks: the previous model's
+    // anchors, then this iteration's.
+    let mut anchors: Vec<serde_json::Value> = ck
+        .info
+        .get("ewc_anchors")
+        .and_then(|v| v.as_array())
+        .cloned()
+        .unwrap_or_default();
+    if ewc.is_some() {
+        anchors.push(serde_json::json!({
+            "dataset": relative(dir, &dataset_dir(dir, a, i)),
+            "indices": split.fisher,
+        }));
+    }
     save_checkpoint(
         &work.join("model"),
         &net,
         ewc.as_ref(),
         serde_json::json!({"experiment": cfg.name, "algorithm": a.as_str(), "iteration": i,
-            "epochs": epochs, "train_examples": report.train_examples, "seed": cfg.seed}),
+            "epochs": epochs, "train_examples": report.train_examples, "seed": cfg.seed,
+            "fisher_kind": cfg.ewc.fisher,
+            "ewc_anchors": if ewc.is_some() { anchors } else { Vec::new() }}),
     )?;
 
     // Evaluate.
@@ -261,7 +302,7 @@ pub(super) fn run_iteration(
     let eval_s = t.elapsed().as_secs_f64();
     let runs: Vec<RunResult> = evals.into_iter().map(|e| e.result).collect();
     let finished = finished_counts(&ctx.tracks, &runs);
-    let all_finished = runs.iter().all(|r| r.finished);
+    let all_finished = runs.iter().filter(|r| !r.extra_track).all(|r| r.finished);
 
     remove_dir(&final_dir)?;
     std::fs::rename(&work, &final_dir).map_err(io(&final_dir))?;
@@ -277,6 +318,8 @@ pub(super) fn run_iteration(
         validation_examples: report.validation_examples,
         epochs,
         validation_mse: report.validation_mse.last().copied().unwrap_or(f64::NAN),
+        ewc_penalty: report.ewc_penalty.clone(),
+        ewc_penalty_share: report.ewc_penalty_share.clone(),
         current_data_mse,
         previous_data_mse,
         kept_examples,

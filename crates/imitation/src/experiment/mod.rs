@@ -15,10 +15,12 @@ pub mod config;
 mod iteration;
 pub mod results;
 pub mod runner;
+pub mod split;
 pub mod workers;
 
-pub use config::{Algorithm, ExperimentConfig, PRESETS, SafetyMode};
+pub use config::{Algorithm, Coverage, ExperimentConfig, PRESETS, SafetyMode};
 pub use results::{AlgorithmState, IterationResult, Phase, Results, RunResult, Timing};
 pub use runner::{
     Mode, Progress, RESULTS_FORMAT, RunOptions, Stage, dataset_dir, iteration_dir, run_experiment,
 };
+pub use split::Split;

@@ -16,6 +16,10 @@ pub struct RunResult {
     pub track: String,
     /// Whether it is the test track.
     pub test_track: bool,
+    /// Whether it is an extra evaluation track (never collected on, not in the stopping
+    /// rule or the headline).
+    #[serde(default)]
+    pub extra_track: bool,
     /// Run number, 1-based.
     pub run: u32,
     /// The run's seed.
@@ -95,12 +99,19 @@ pub struct IterationResult {
     pub validation_examples: usize,
     /// Epochs trained.
     pub epochs: usize,
-    /// Validation MSE after the last epoch (the thesis's table 4.5, left).
+    /// Validation MSE after the last epoch (the thesis's table 4.5, left), on held-out
+    /// examples never trained on.
     pub validation_mse: f64,
+    /// Mean EWC penalty per epoch (EWC algorithms; empty otherwise).
+    #[serde(default)]
+    pub ewc_penalty: Vec<f64>,
+    /// The penalty's share of the mean training loss per epoch.
+    #[serde(default)]
+    pub ewc_penalty_share: Vec<f64>,
     /// MSE on all of this iteration's new data.
     pub current_data_mse: f64,
-    /// MSE on the previous iteration's data (the base data for iteration 1; table 4.5,
-    /// right): how much was forgotten.
+    /// MSE on the previous iteration's held-out validation examples (the base data's for
+    /// iteration 1; table 4.5, right): how much was forgotten.
     pub previous_data_mse: f64,
     /// Examples the algorithm must keep for its next iterations.
     pub kept_examples: u64,
@@ -116,7 +127,8 @@ pub struct IterationResult {
     pub classifier_unsafe_share: Option<f64>,
     /// Evaluation: runs finished / runs, per track, training tracks first.
     pub finished: Vec<(String, u32, u32)>,
-    /// Whether every run on every track finished.
+    /// Whether every run on every training track and the test track finished (extra
+    /// tracks do not count).
     pub all_finished: bool,
     /// Wall-clock time per stage.
     pub timing: Timing,
@@ -156,6 +168,9 @@ pub struct Results {
     pub algorithms: Vec<Algorithm>,
     /// Training track stems, then the test track's.
     pub tracks: Vec<String>,
+    /// Extra evaluation tracks' stems (evaluated only).
+    #[serde(default)]
+    pub extra_tracks: Vec<String>,
     /// The base model.
     pub base: Option<BaseResult>,
     /// Every evaluation run (iteration 0 once per algorithm: the shared base model).

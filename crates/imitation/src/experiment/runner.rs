@@ -167,6 +167,26 @@ pub fn dataset_dir(dir: &Path, algorithm: Algorithm, i: u32) -> PathBuf {
     }
 }
 
+/// The split of `algorithm`'s dataset of iteration `i` (0: the base data) into Fisher,
+/// validation and training examples.
+pub fn split_path(dir: &Path, algorithm: Algorithm, i: u32) -> PathBuf {
+    if i == 0 {
+        dir.join("base/split.json")
+    } else {
+        iteration_dir(dir, algorithm, i).join("split.json")
+    }
+}
+
+/// `path` relative to the experiment folder `dir`, with `/` separators (for provenance
+/// that survives moving the folder).
+pub(super) fn relative(dir: &Path, path: &Path) -> String {
+    let p = path.strip_prefix(dir).unwrap_or(path);
+    p.components()
+        .map(|c| c.as_os_str().to_string_lossy().into_owned())
+        .collect::<Vec<_>>()
+        .join("/")
+}
+
 pub(super) fn model_path(dir: &Path, algorithm: Algorithm, i: u32) -> PathBuf {
     if i == 0 {
         dir.join("base/model")
@@ -275,13 +295,18 @@ impl Ctx<'_> {
         }
     }
 
-    /// Trains `net` on `data` for `epochs` under `ewc`, the config's other training
-    /// settings and a seed drawn from the stream `label`, reporting progress for
-    /// (`algorithm`, `iteration`).
+    /// Trains `net` on `data` for `epochs` under `ewc`, validating on `validation`, with
+    /// the config's other training settings and a seed drawn from the stream `label`,
+    /// reporting progress for (`algorithm`, `iteration`).
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "one training call's distinct parts"
+    )]
     pub(super) fn train(
         &self,
         net: &lanekeep_policy::PilotNet,
         data: &lanekeep_policy::Examples<'_>,
+        validation: &lanekeep_policy::Examples<'_>,
         epochs: usize,
         label: &str,
         ewc: Option<&lanekeep_policy::Ewc>,
@@ -292,13 +317,18 @@ impl Ctx<'_> {
             seed: lanekeep_sim::seed::derive(self.cfg.seed, label),
             ..self.cfg.train
         };
-        Ok(lanekeep_policy::train(net, data, &tcfg, ewc, |s, n| {
-            self.stage(algorithm, iteration, Stage::Train, s as u64, n as u64)
-        })?)
+        Ok(lanekeep_policy::train_split(
+            net,
+            data,
+            validation,
+            &tcfg,
+            ewc,
+            |s, n| self.stage(algorithm, iteration, Stage::Train, s as u64, n as u64),
+        )?)
     }
 
     pub(super) fn train_tracks(&self) -> impl Iterator<Item = &NamedTrack> {
-        self.tracks.iter().filter(|t| !t.test)
+        self.tracks.iter().filter(|t| t.is_training())
     }
 
     /// Rewrites results.json from the states so far.
@@ -347,7 +377,16 @@ fn assemble(
         seed: cfg.seed,
         adapter: adapter.to_string(),
         algorithms: cfg.algorithms.clone(),
-        tracks: tracks.iter().map(|t| t.stem.clone()).collect(),
+        tracks: tracks
+            .iter()
+            .filter(|t| !t.extra)
+            .map(|t| t.stem.clone())
+            .collect(),
+        extra_tracks: tracks
+            .iter()
+            .filter(|t| t.extra)
+            .map(|t| t.stem.clone())
+            .collect(),
         base: base.map(|b| b.result.clone()),
         runs,
         iterations,
@@ -384,14 +423,17 @@ pub fn run_experiment(
         }
     }
     let test_path = cfg.tracks.test.clone();
+    let n_main = cfg.tracks.train.len() + 1;
     let tracks = cfg
         .track_paths()
         .into_iter()
-        .map(|p| {
+        .enumerate()
+        .map(|(k, p)| {
             Ok(NamedTrack {
                 stem: stem(&p),
                 track: Track::load(&p)?,
                 test: p == test_path,
+                extra: k >= n_main,
             })
         })
         .collect::<Result<Vec<_>>>()?;

@@ -87,6 +87,15 @@ pub struct NamedTrack {
     pub track: Track,
     /// Whether it is the test track.
     pub test: bool,
+    /// Whether it is an extra evaluation track (evaluated only).
+    pub extra: bool,
+}
+
+impl NamedTrack {
+    /// Whether data may be collected on it.
+    pub fn is_training(&self) -> bool {
+        !self.test && !self.extra
+    }
 }
 
 /// A supervised run's takeover count and where they happened (arc lengths).
@@ -138,6 +147,7 @@ pub fn evaluate(
                         renderer,
                         &mut PolicyDriver::new(net),
                         &cfg.safety,
+                        cfg.collection.safety.evaluation_criterion(),
                         |obs, _, s| {
                             if s.verdict.takeover.is_some() {
                                 at.push(obs.frenet.s);
@@ -171,6 +181,7 @@ pub fn evaluate(
                 iteration,
                 track: nt.stem.clone(),
                 test_track: nt.test,
+                extra_track: nt.extra,
                 run: r,
                 seed: record.seed,
                 distance_m: record.distance_m,
