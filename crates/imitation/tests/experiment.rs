@@ -204,7 +204,7 @@ fn held_out_is_held_out(dir: &Path, cfg: &ExperimentConfig, r: &Results) {
     assert!(!b.validation.is_empty());
     let base_info = info("base/model");
     assert_eq!(base_info["train_examples"], b.train.len());
-    assert_eq!(base_info["fisher_kind"], "output");
+    assert_eq!(base_info["fisher_kind"], "empirical");
     assert_eq!(base_info["ewc_anchors"][0]["dataset"], "base/data");
     assert_eq!(
         base_info["ewc_anchors"][0]["indices"],

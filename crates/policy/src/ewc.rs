@@ -6,16 +6,18 @@
 //!
 //! For a regression with MSE there are two diagonal Fishers in use; both are here:
 //!
-//! - [`FisherKind::Output`] (the default): squared gradients of the model's output,
+//! - [`FisherKind::Output`] (this crate's default): squared gradients of the model's output,
 //!   `E[(d f(x) / d theta)^2]`. This is the Fisher of the Gaussian likelihood
 //!   `y ~ N(f(x), 1)` that MSE assumes, with the expectation over the model's own
 //!   predictive distribution taken exactly (the variance is 1). It depends only on the
 //!   inputs, so it stays large for parameters the task relies on however well the task
 //!   is fit.
 //! - [`FisherKind::Empirical`]: squared gradients of each example's loss
-//!   `(f(x) - y)^2 / 2`, i.e. `(f(x) - y)^2 (d f / d theta)^2`. It is cheap to explain but
-//!   vanishes as the residuals shrink, so the tasks learned best are protected least,
-//!   the opposite of what EWC is for; it is offered for comparison.
+//!   `(f(x) - y)^2 / 2`, i.e. `(f(x) - y)^2 (d f / d theta)^2`: roughly the residual
+//!   variance times the output Fisher, so it vanishes as the residuals shrink and the
+//!   tasks learned best are protected least. It needs labelled examples, as the thesis
+//!   kept, and it is the kind the experiment's protocol pairs with the thesis's
+//!   lambda = 5000: with the output Fisher that lambda is two orders of magnitude stiffer.
 //!
 //! Both are averaged over a held-out set of examples per task (80 by default, never
 //! trained on). Gradients are detached before they are squared and summed, and anchors
@@ -139,12 +141,12 @@ impl Ewc {
                 "EWC lambda must be finite and >= 0, got {lambda}"
             )));
         }
-        if let EwcMode::Online { gamma } = mode {
-            if !(0.0..=1.0).contains(&gamma) {
-                return Err(PolicyError::Config(format!(
-                    "online EWC gamma must be in [0, 1], got {gamma}"
-                )));
-            }
+        if let EwcMode::Online { gamma } = mode
+            && !(0.0..=1.0).contains(&gamma)
+        {
+            return Err(PolicyError::Config(format!(
+                "online EWC gamma must be in [0, 1], got {gamma}"
+            )));
         }
         Ok(Self {
             lambda,

@@ -20,7 +20,7 @@
 //!               extra_tracks = [] (evaluated only: own columns, no stopping rule)
 //! [train]       the policy's TrainConfig (epochs 28, batch 50, lr 1e-4, l2 1e-4, ...)
 //! [aggregate]   epochs = 75 for SafeDAGGER and DAgger (they retrain on all data)
-//! [ewc]         lambda 5000, fisher_samples 80, fisher "output", online_gamma 0.9
+//! [ewc]         lambda 5000, fisher_samples 80, fisher "empirical" | "output", online_gamma 0.9
 //! [rehearsal]   capacity 23
 //! [dagger]      beta_decay 0.5 (beta_i = beta_decay^i: expert share of iteration i)
 //! [safety]      the takeover rule (see `safety`)
@@ -284,7 +284,11 @@ pub struct EwcConfig {
     pub lambda: f64,
     /// Examples set aside per iteration for its Fisher (never trained on).
     pub fisher_samples: usize,
-    /// Which diagonal Fisher.
+    /// Which diagonal Fisher. The thesis does not say; with its lambda = 5000 the
+    /// empirical Fisher (squared loss gradients of labelled held-out examples, which the
+    /// thesis keeps) is the default: with the output-gradient one the penalty was 17-34 %
+    /// of the loss on the training tracks and EWC-SD forgot the previous data more than
+    /// naive fine-tuning, the opposite of the thesis's table 4.5 (README, issue 9).
     pub fisher: FisherKind,
     /// Online EWC's decay of the old Fisher.
     pub online_gamma: f64,
@@ -295,7 +299,8 @@ impl Default for EwcConfig {
         Self {
             lambda: DEFAULT_LAMBDA,
             fisher_samples: DEFAULT_FISHER_SAMPLES,
-            fisher: FisherKind::default(),
+            // The thesis's protocol (see `EwcConfig::fisher`).
+            fisher: FisherKind::Empirical,
             online_gamma: 0.9,
         }
     }
