@@ -162,7 +162,7 @@ pub fn run(args: &DriveArgs) -> Result<()> {
             cam.input_height
         );
     }
-    ensure_dir(&args.out)?;
+    let _lock = lanekeep_imitation::OutputLock::folder(&args.out, "lanekeep drive")?;
     let traj_dir = args.out.join("trajectories");
     ensure_dir(&traj_dir)?;
     let driver_name = make_driver(args, net.as_ref()).name().to_string();

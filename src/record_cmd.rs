@@ -69,6 +69,7 @@ pub fn record(args: &RecordArgs) -> Result<()> {
         height: cam.input_height,
         channels: 3,
     };
+    let _lock = lanekeep_imitation::OutputLock::folder(&args.out, "lanekeep record")?;
     let mut writer = DatasetWriter::create_or_append(&args.out, shape)?;
     let before = writer.len();
     let bar = ProgressBar::new(args.samples).with_style(

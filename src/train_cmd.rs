@@ -33,6 +33,10 @@ pub struct TrainArgs {
 
 /// `lanekeep train`.
 pub fn run(args: &TrainArgs) -> Result<()> {
+    if let Some(dir) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        crate::output::ensure_dir(dir)?;
+    }
+    let _lock = lanekeep_imitation::OutputLock::beside(&args.out, "lanekeep train")?;
     let mut frames = Vec::new();
     let mut labels = Vec::new();
     let mut sources = Vec::new();

@@ -643,3 +643,108 @@ fn report_of_a_folder_without_results_says_so() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("not an experiment's results.json"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+fn spawn(args: &[&str]) -> std::process::Child {
+    Command::new(env!("CARGO_BIN_EXE_lanekeep"))
+        .args(args)
+        .current_dir(repo())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("run lanekeep")
+}
+
+#[test]
+fn two_writers_on_one_dataset_never_both_write() {
+    let dir = tmp("two-writers");
+    for round in 0..8 {
+        let ds = dir.join(format!("ds{round}"));
+        let args = [
+            "record",
+            "--track",
+            "tests/fixtures/short_straight.toml",
+            "--samples",
+            "40",
+            "--out",
+            ds.to_str().unwrap(),
+        ];
+        let (a, b) = (spawn(&args), spawn(&args));
+        let outs = [a.wait_with_output().unwrap(), b.wait_with_output().unwrap()];
+        let wrote = outs.iter().filter(|o| o.status.success()).count();
+        assert!(wrote >= 1, "round {round}: neither wrote");
+        for o in outs.iter().filter(|o| !o.status.success()) {
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert!(
+                err.contains("in use by another writer (process ")
+                    && err.contains("lanekeep record"),
+                "round {round}: {err}"
+            );
+        }
+        // Whatever happened, the dataset is whole: every writer that ran appended its
+        // 40 samples, one after the other.
+        let info: serde_json::Value =
+            serde_json::from_str(&ok(&["dataset", "info", ds.to_str().unwrap(), "--json"]))
+                .unwrap();
+        assert_eq!(info["samples"], 40 * wrote, "round {round}: {info}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_resume_while_the_run_goes_on_is_refused_and_a_killed_runs_lock_is_no_obstacle() {
+    let dir = tmp("locked-experiment");
+    let out = dir.join("run");
+    let o = out.to_str().unwrap();
+    let args = [
+        "experiment",
+        "--preset",
+        "tiny",
+        "--algorithms",
+        "naive",
+        "--iterations",
+        "1",
+        "--out",
+        o,
+    ];
+    let first = spawn(&args);
+    // Wait until it holds the folder (config.toml is written under the lock).
+    let t0 = std::time::Instant::now();
+    while !out.join("config.toml").is_file() {
+        assert!(t0.elapsed().as_secs() < 60, "the experiment never started");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let pid = first.id();
+    let second = lanekeep(&["experiment", "--resume", o]);
+    assert!(!second.status.success());
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert!(
+        err.contains(&format!("in use by another writer (process {pid} ")),
+        "{err}"
+    );
+    let done = first.wait_with_output().unwrap();
+    assert!(
+        done.status.success(),
+        "{}",
+        String::from_utf8_lossy(&done.stderr)
+    );
+    // The folder is whole: its report can be rewritten from it.
+    ok(&["report", o]);
+
+    // Killed with -9 mid-run, its lock goes with it: a resume takes the folder and ends.
+    let out2 = dir.join("killed");
+    let o2 = out2.to_str().unwrap();
+    let mut args2 = args;
+    args2[8] = o2;
+    let mut victim = spawn(&args2);
+    let t0 = std::time::Instant::now();
+    while !out2.join("base").is_dir() {
+        assert!(t0.elapsed().as_secs() < 60, "the experiment never started");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    victim.kill().unwrap();
+    victim.wait().unwrap();
+    assert!(out2.join(lanekeep_imitation::LOCK_FILE).is_file());
+    ok(&["experiment", "--resume", o2]);
+    assert!(out2.join("report/summary.md").is_file());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -32,12 +32,12 @@ fn meta(i: u64, track: &str) -> SampleMeta {
         s_m: i as f64 * 1.1111,
         lateral_m: -0.1 + 1e-17 * i as f64,
         heading_error_rad: 0.001 * i as f64,
-        driver: if i % 2 == 0 {
+        driver: if i.is_multiple_of(2) {
             Controller::Expert
         } else {
             Controller::Policy
         },
-        safe: i % 3 != 0,
+        safe: !i.is_multiple_of(3),
         seed: u64::MAX - i,
     }
 }

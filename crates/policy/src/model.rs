@@ -308,7 +308,7 @@ fn stock_conv_elu(x: &Tensor, w: &Tensor, b: &Tensor, stride: usize) -> Result<T
 
 /// Raw RGB frames to the normalised input tensor `[N, 66, 200, 3]`.
 pub fn images_to_tensor(frames: &[u8], device: &Device) -> Result<Tensor> {
-    if frames.is_empty() || frames.len() % FRAME_BYTES != 0 {
+    if frames.is_empty() || !frames.len().is_multiple_of(FRAME_BYTES) {
         return Err(crate::error::PolicyError::Shape(format!(
             "{} bytes is not a whole number of {INPUT_H}x{INPUT_W} RGB frames",
             frames.len()

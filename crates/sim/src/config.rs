@@ -144,7 +144,7 @@ impl SimConfig {
                 format!("{} is outside 10..=2000", self.physics_hz),
             ));
         }
-        if self.decision_hz == 0 || self.physics_hz % self.decision_hz != 0 {
+        if self.decision_hz == 0 || !self.physics_hz.is_multiple_of(self.decision_hz) {
             return Err(bad(
                 "decision_hz",
                 format!(

@@ -244,7 +244,7 @@ impl<'t> Simulation<'t> {
                 self.push_point();
                 return self.end;
             }
-            if every > 0 && self.steps % u64::from(every) == 0 {
+            if every > 0 && self.steps.is_multiple_of(u64::from(every)) {
                 self.push_point();
             }
         }

@@ -5,6 +5,7 @@
 //! Layout of an experiment folder:
 //!
 //! ```text
+//! .lanekeep.lock               held by the one process writing the folder
 //! config.toml                  the resolved config (track paths absolute)
 //! results.json                 every run and iteration so far (rewritten after each)
 //! log.txt                      one line per stage, with wall times
@@ -38,6 +39,7 @@ use super::results::{AlgorithmState, BaseResult, Results, RunResult};
 use super::workers::{NamedTrack, adapter_name};
 use crate::error::{ImitationError, Result};
 use crate::fsutil::{write_atomic, write_json_atomic};
+use crate::lock::{LOCK_FILE, OutputLock};
 
 /// `results.json`'s format tag.
 pub const RESULTS_FORMAT: &str = "lanekeep-experiment-results/1";
@@ -402,15 +404,26 @@ pub fn run_experiment(
     opts: &RunOptions<'_>,
 ) -> Result<Results> {
     cfg.validate().map_err(ImitationError::Config)?;
+    // One writer per folder, from before anything in it is read or removed to the end.
+    let _lock = OutputLock::folder(
+        dir,
+        match mode {
+            Mode::Fresh => "lanekeep experiment",
+            Mode::Resume => "lanekeep experiment --resume",
+        },
+    )?;
     match mode {
         Mode::Fresh => {
-            if dir.exists() && std::fs::read_dir(dir).map_err(io(dir))?.next().is_some() {
+            let used = std::fs::read_dir(dir)
+                .map_err(io(dir))?
+                .filter_map(|e| e.ok())
+                .any(|e| e.file_name() != LOCK_FILE);
+            if used {
                 return Err(ImitationError::Config(format!(
                     "{} is not empty: continue it with --resume {0}, or choose another folder",
                     dir.display()
                 )));
             }
-            std::fs::create_dir_all(dir).map_err(io(dir))?;
             write_atomic(&dir.join("config.toml"), cfg.to_toml().as_bytes())?;
         }
         Mode::Resume => {

@@ -1,0 +1,123 @@
+//! One writer per output: an exclusive advisory lock (`flock`) on a lock file beside or
+//! inside what a command writes, taken before anything there is read or deleted and held
+//! until the command ends. The kernel drops the lock when the holder exits, however it
+//! exits (kill -9 included), so a lock left by a dead process never blocks anyone; the
+//! file itself stays and names the last holder's process id, which the error quotes.
+
+use std::fs::{File, OpenOptions, TryLockError};
+use std::io::{Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+use crate::error::{ImitationError, Result};
+
+/// The lock file's name inside a locked folder.
+pub const LOCK_FILE: &str = ".lanekeep.lock";
+
+/// An exclusive lock, released on drop.
+#[derive(Debug)]
+pub struct OutputLock {
+    file: File,
+    path: PathBuf,
+}
+
+impl OutputLock {
+    /// Locks the folder `dir` (created if missing) through `dir/.lanekeep.lock`.
+    pub fn folder(dir: &Path, what: &str) -> Result<Self> {
+        std::fs::create_dir_all(dir).map_err(|source| ImitationError::Io {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+        Self::at(&dir.join(LOCK_FILE), dir, what)
+    }
+
+    /// Locks the output `path` (a file, or files sharing its stem) through `path.lock`
+    /// beside it.
+    pub fn beside(path: &Path, what: &str) -> Result<Self> {
+        let mut name = path.file_name().unwrap_or_default().to_os_string();
+        name.push(".lock");
+        Self::at(&path.with_file_name(name), path, what)
+    }
+
+    fn at(lock: &Path, target: &Path, what: &str) -> Result<Self> {
+        let io = |source| ImitationError::Io {
+            path: lock.to_path_buf(),
+            source,
+        };
+        let mut file = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(lock)
+            .map_err(io)?;
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(TryLockError::WouldBlock) => {
+                let mut holder = String::new();
+                let _ = file.read_to_string(&mut holder);
+                let holder = holder.trim();
+                return Err(ImitationError::Config(format!(
+                    "{}: in use by another writer ({}); wait for it to end, or choose another output",
+                    target.display(),
+                    if holder.is_empty() {
+                        "a process that has not said which".to_string()
+                    } else {
+                        holder.to_string()
+                    }
+                )));
+            }
+            Err(TryLockError::Error(e)) => return Err(io(e)),
+        }
+        // Ours now: say who holds it (the content is informative only; the lock is the
+        // kernel's).
+        file.set_len(0).map_err(io)?;
+        file.seek(SeekFrom::Start(0)).map_err(io)?;
+        writeln!(file, "process {} ({what})", std::process::id()).map_err(io)?;
+        file.flush().map_err(io)?;
+        Ok(Self {
+            file,
+            path: lock.to_path_buf(),
+        })
+    }
+
+    /// The lock file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl Drop for OutputLock {
+    fn drop(&mut self) {
+        let _ = self.file.unlock();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_second_writer_is_refused_with_the_holders_pid_until_the_first_ends() {
+        let dir = std::env::temp_dir().join(format!("lanekeep-lock-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let first = OutputLock::folder(&dir, "experiment").unwrap();
+        assert!(first.path().is_file());
+        let e = OutputLock::folder(&dir, "experiment --resume")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(&dir.display().to_string()), "{e}");
+        assert!(
+            e.contains(&format!("process {} (experiment)", std::process::id())),
+            "{e}"
+        );
+        drop(first);
+        let again = OutputLock::folder(&dir, "experiment --resume").unwrap();
+        // Beside a file.
+        let model = dir.join("model");
+        let m = OutputLock::beside(&model, "train").unwrap();
+        assert_eq!(m.path(), dir.join("model.lock"));
+        assert!(OutputLock::beside(&model, "train").is_err());
+        drop((again, m));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
