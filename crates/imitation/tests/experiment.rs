@@ -176,6 +176,28 @@ fn every_algorithm_iterates_never_on_the_test_track_and_resume_equals_uninterrup
     // A fresh run never writes into a used folder.
     let err = run_experiment(&whole, &cfg, Mode::Fresh, &quiet()).unwrap_err();
     assert!(err.to_string().contains("not empty"), "{err}");
+    // A resume with another config than the one that produced the data is refused, the
+    // differing fields named, and nothing is touched.
+    let before = std::fs::read(whole.join("results.json")).unwrap();
+    let mut edited = cfg.clone();
+    edited.ewc.lambda = 500.0;
+    edited.train.epochs = 3;
+    let err = run_experiment(&whole, &edited, Mode::Resume, &quiet())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("ewc.lambda: 5000.0 -> 500.0") && err.contains("train.epochs: 2 -> 3"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(whole.join("results.json")).unwrap(), before);
+    std::fs::remove_file(whole.join("identity.json")).unwrap();
+    let err = run_experiment(&whole, &cfg, Mode::Resume, &quiet())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("identity.json") && err.contains("missing"),
+        "{err}"
+    );
     let _ = std::fs::remove_dir_all(&whole);
     let _ = std::fs::remove_dir_all(&killed);
 }
@@ -473,5 +495,34 @@ fn configs_name_the_file_and_the_field() {
     for (name, _) in lanekeep_imitation::experiment::PRESETS {
         ExperimentConfig::preset(name, &repo()).unwrap();
     }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_test_track_under_another_name_is_no_training_track() {
+    let mut cfg = ExperimentConfig::preset("tiny", &repo()).unwrap();
+    let dir = tmp("renamed-test");
+    std::fs::create_dir_all(&dir).unwrap();
+    let copy = dir.join("harmless_looking.toml");
+    let text = std::fs::read_to_string(&cfg.tracks.test)
+        .unwrap()
+        .replace("name = \"short_sharp\"", "name = \"harmless_looking\"");
+    std::fs::write(&copy, text).unwrap();
+    cfg.tracks.train[1] = copy;
+    let out = dir.join("run");
+    let err = run_experiment(&out, &cfg, Mode::Fresh, &quiet())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("tracks.train[1]") && err.contains("is the test track"),
+        "{err}"
+    );
+    // The failed start wrote nothing but its lock: a corrected retry into the same folder
+    // is not refused.
+    let left: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(left, vec![lanekeep_imitation::LOCK_FILE.to_string()]);
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -29,6 +29,22 @@ impl Curve {
 }
 
 impl Track {
+    /// Whether `other` is the same road as this one whatever its file, name or start pose:
+    /// the same length (within 0.5 m), lane layout and curvature at every metre of arc
+    /// length (within 1e-6 per metre, a radius of 1,000 km).
+    pub fn same_road_as(&self, other: &Track) -> bool {
+        if (self.length() - other.length()).abs() > 0.5
+            || self.road().lane_width_m != other.road().lane_width_m
+        {
+            return false;
+        }
+        let n = self.length().min(other.length()).floor() as usize;
+        (0..=n).all(|k| {
+            let s = k as f64;
+            (self.point_at(s).curvature - other.point_at(s).curvature).abs() < 1e-6
+        })
+    }
+
     /// The route's curves in order. A curve is a maximal run of curved elements whose
     /// curvature keeps one sign; an S-bend is two curves with no straight between them.
     pub fn curves(&self) -> Vec<Curve> {

@@ -387,3 +387,31 @@ fn the_documented_example_parses() {
     assert_eq!(t.elements().len(), 3);
     assert!((t.min_radius() - 60.0).abs() < 1e-12);
 }
+
+#[test]
+fn the_same_road_is_recognised_under_another_name_and_start() {
+    let te = Track::load(repo().join("tracks/test.toml")).unwrap();
+    let text = std::fs::read_to_string(repo().join("tracks/test.toml"))
+        .unwrap()
+        .replace("name = \"test\"", "name = \"my_training_track\"")
+        .replace("x_m = 0.0", "x_m = 500.0")
+        .replace("heading_deg = 0.0", "heading_deg = 90.0");
+    let copy =
+        Track::from_toml_str(&text, Path::new("mem/renamed.toml"), &Limits::default()).unwrap();
+    assert_eq!(copy.name(), "my_training_track");
+    assert!(te.same_road_as(&copy) && copy.same_road_as(&te));
+    for other in ["train1", "train2"] {
+        let t = Track::load(repo().join(format!("tracks/{other}.toml"))).unwrap();
+        assert!(!te.same_road_as(&t), "{other}");
+    }
+    // Mirrored (every turn the other way) is another road.
+    let mirrored = std::fs::read_to_string(repo().join("tracks/test.toml"))
+        .unwrap()
+        .replace("\"right\"", "\"tmp\"")
+        .replace("\"left\"", "\"right\"")
+        .replace("\"tmp\"", "\"left\"");
+    if let Ok(m) = Track::from_toml_str(&mirrored, Path::new("mem/mirror.toml"), &Limits::default())
+    {
+        assert!(!te.same_road_as(&m));
+    }
+}

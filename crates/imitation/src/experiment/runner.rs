@@ -7,6 +7,7 @@
 //! ```text
 //! .lanekeep.lock               held by the one process writing the folder
 //! config.toml                  the resolved config (track paths absolute)
+//! identity.json                that config and the program's version, checked on resume
 //! results.json                 every run and iteration so far (rewritten after each)
 //! log.txt                      one line per stage, with wall times
 //! base/data/                   the expert's demonstrations (a dataset)
@@ -43,6 +44,91 @@ use crate::lock::{LOCK_FILE, OutputLock};
 
 /// `results.json`'s format tag.
 pub const RESULTS_FORMAT: &str = "lanekeep-experiment-results/1";
+
+/// The file that records what produced a folder's data.
+pub const IDENTITY: &str = "identity.json";
+
+/// What produced an experiment folder's data: the resolved config and the program's
+/// version, written with the first file and compared on every resume.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+struct Identity {
+    format: String,
+    version: String,
+    config: serde_json::Value,
+}
+
+impl Identity {
+    fn of(cfg: &ExperimentConfig) -> Self {
+        Self {
+            format: "lanekeep-experiment-identity/1".into(),
+            version: env!("CARGO_PKG_VERSION").into(),
+            config: serde_json::to_value(cfg).unwrap_or(serde_json::Value::Null),
+        }
+    }
+}
+
+/// Leaf paths where `a` and `b` differ (`ewc.lambda: 5000.0 -> 500.0`).
+fn differences(prefix: &str, a: &serde_json::Value, b: &serde_json::Value, out: &mut Vec<String>) {
+    use serde_json::Value;
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+            for k in keys {
+                let p = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                differences(
+                    &p,
+                    x.get(k).unwrap_or(&Value::Null),
+                    y.get(k).unwrap_or(&Value::Null),
+                    out,
+                );
+            }
+        }
+        _ if a == b => {}
+        _ => out.push(format!("{prefix}: {a} -> {b}")),
+    }
+}
+
+/// Refuses to resume `dir` with `cfg` unless `cfg` and this program are what produced it.
+fn check_identity(dir: &Path, cfg: &ExperimentConfig) -> Result<()> {
+    let path = dir.join(IDENTITY);
+    if !path.is_file() {
+        return Err(ImitationError::Dataset {
+            path,
+            reason: "missing: the folder does not say what produced its data (an older \
+                     lanekeep, or not an experiment), so it cannot be resumed safely"
+                .into(),
+        });
+    }
+    let saved: Identity = read_json(&path)?;
+    let now = Identity::of(cfg);
+    if saved.version != now.version {
+        return Err(ImitationError::Dataset {
+            path,
+            reason: format!(
+                "written by lanekeep {}, this is {}: results would mix two programs",
+                saved.version, now.version
+            ),
+        });
+    }
+    let mut diff = Vec::new();
+    differences("", &saved.config, &now.config, &mut diff);
+    if !diff.is_empty() {
+        return Err(ImitationError::Dataset {
+            path: dir.join("config.toml"),
+            reason: format!(
+                "differs from the config that produced this folder's data ({}): {}; \
+                 restore it, or start a new experiment",
+                IDENTITY,
+                diff.join("; ")
+            ),
+        });
+    }
+    Ok(())
+}
 
 /// A stage of the work, for progress reports.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -412,6 +498,8 @@ pub fn run_experiment(
             Mode::Resume => "lanekeep experiment --resume",
         },
     )?;
+    // Everything that can refuse the start is checked before anything is written, so a
+    // failed start leaves the folder as it was.
     match mode {
         Mode::Fresh => {
             let used = std::fs::read_dir(dir)
@@ -424,7 +512,6 @@ pub fn run_experiment(
                     dir.display()
                 )));
             }
-            write_atomic(&dir.join("config.toml"), cfg.to_toml().as_bytes())?;
         }
         Mode::Resume => {
             if !dir.join("config.toml").is_file() {
@@ -433,6 +520,7 @@ pub fn run_experiment(
                     dir.display()
                 )));
             }
+            check_identity(dir, cfg)?;
         }
     }
     let test_path = cfg.tracks.test.clone();
@@ -450,7 +538,27 @@ pub fn run_experiment(
             })
         })
         .collect::<Result<Vec<_>>>()?;
+    // The test track is recognised by its road, not its file name: data must never come
+    // from it.
+    let test = tracks
+        .iter()
+        .find(|t| t.test)
+        .expect("the test track is listed");
+    for (k, t) in tracks.iter().enumerate().filter(|(_, t)| t.is_training()) {
+        if t.track.same_road_as(&test.track) {
+            return Err(ImitationError::Config(format!(
+                "tracks.train[{k}] ({}) is the test track ({}) under another name: the same \
+                 road, and data is never collected on the test track",
+                cfg.tracks.train[k].display(),
+                cfg.tracks.test.display()
+            )));
+        }
+    }
     let adapter = adapter_name(&tracks[0].track, &cfg.camera, cfg.backend)?;
+    if mode == Mode::Fresh {
+        write_atomic(&dir.join("config.toml"), cfg.to_toml().as_bytes())?;
+        write_json_atomic(&dir.join(IDENTITY), &Identity::of(cfg))?;
+    }
     let mut ctx = Ctx {
         dir,
         cfg,
