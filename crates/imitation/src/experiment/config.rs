@@ -286,9 +286,9 @@ pub struct EwcConfig {
     pub fisher_samples: usize,
     /// Which diagonal Fisher. The thesis does not say; with its lambda = 5000 the
     /// empirical Fisher (squared loss gradients of labelled held-out examples, which the
-    /// thesis keeps) is the default: with the output-gradient one the penalty was 17-34 %
-    /// of the loss on the training tracks and EWC-SD forgot the previous data more than
-    /// naive fine-tuning, the opposite of the thesis's table 4.5 (README, issue 9).
+    /// thesis keeps) is the default: with the output-gradient one the penalty was 15-34 %
+    /// of the loss on the training tracks, blocking the new data's fit and the
+    /// training-track finishes (README, issue 9).
     pub fisher: FisherKind,
     /// Online EWC's decay of the old Fisher.
     pub online_gamma: f64,
