@@ -5,7 +5,7 @@ use lanekeep_render::{CameraConfig, CameraPose, Image, Renderer};
 use lanekeep_sim::{BodyPose, CameraFrame, Observation, RunRecord, SimConfig, Simulation};
 use lanekeep_track::Track;
 
-use crate::error::Result;
+use crate::error::{ImitationError, Result};
 
 /// The camera pose for a car body: mounted on the ground point below the chassis centre,
 /// tilting with the body's roll and pitch.
@@ -16,7 +16,8 @@ pub fn camera_pose(cam: &CameraConfig, body: &BodyPose) -> CameraPose {
 
 /// Runs one episode on `track`, rendering the model input at every decision and calling
 /// `decide(observation, input)` for the command to apply (before actuator noise).
-/// `decide` returns `None` to stop the episode early (reported as a timeout).
+/// `decide` returns `None` to stop the episode early (reported as a timeout); a
+/// non-finite command is an error naming the track, the decision and the place.
 pub fn drive_with_camera(
     track: &Track,
     cfg: &SimConfig,
@@ -49,6 +50,17 @@ pub fn drive_with_camera_from(
         };
         let obs = sim.observe(Some(&frame));
         match decide(&obs, &input)? {
+            // A broken driver (a NaN model, a failed inference) fails the run: it is
+            // never scored as one that steered straight.
+            Some(steer) if !steer.is_finite() => {
+                return Err(ImitationError::Config(format!(
+                    "{}: the steering command at decision {} (s = {:.1} m) is {steer}, not a \
+                     number the car can take",
+                    track.source().display(),
+                    obs.decision,
+                    obs.frenet.s
+                )));
+            }
             Some(steer) if sim.step_decision(steer).is_none() => {}
             _ => break,
         }

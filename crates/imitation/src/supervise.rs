@@ -28,16 +28,18 @@ impl Driver for PolicyDriver<'_> {
         "policy"
     }
 
+    /// The network's output for the frame; NaN when there is no frame or inference
+    /// fails, which the camera loop turns into an error (never into steering straight).
     fn steer(&mut self, obs: &Observation<'_>) -> f64 {
         let Some(frame) = obs.camera else {
-            tracing::warn!("policy driver without a camera frame: steering straight");
-            return 0.0;
+            tracing::error!("policy driver without a camera frame");
+            return f64::NAN;
         };
         match self.net.predict(&frame.rgb) {
             Ok(v) => f64::from(v[0]),
             Err(e) => {
-                tracing::warn!(error = %e, "policy inference failed: steering straight");
-                0.0
+                tracing::error!(error = %e, "policy inference failed");
+                f64::NAN
             }
         }
     }
@@ -125,6 +127,15 @@ pub fn drive_supervised_from(
     let mut expert_decisions = 0;
     let record = drive_with_camera_from(track, cfg, seed, start_s, renderer, |obs, input| {
         let policy_cmd = policy.steer(obs);
+        if !policy_cmd.is_finite() {
+            // Even while the expert steers: the model is broken, not merely wrong.
+            return Err(crate::error::ImitationError::Config(format!(
+                "{}: the policy's steering command at decision {} (s = {:.1} m) is {policy_cmd}",
+                track.source().display(),
+                obs.decision,
+                obs.frenet.s
+            )));
+        }
         let expert_cmd = expert.command(obs);
         let predicted = match watch.criterion {
             Criterion::Classifier => watch

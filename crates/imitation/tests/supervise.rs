@@ -237,3 +237,42 @@ fn a_safety_classifier_replaces_the_disagreement_criterion() {
         "{triggers:?}"
     );
 }
+
+#[test]
+fn a_model_that_outputs_nan_fails_the_run_instead_of_steering_straight() {
+    let t = fixture("short_straight");
+    let mut r = renderer(&t);
+    let net = PilotNet::new(Architecture::default(), 1, &Device::Cpu).unwrap();
+    for (name, var) in net.params() {
+        let nan =
+            candle_core::Tensor::full(f32::NAN, var.as_tensor().shape(), &Device::Cpu).unwrap();
+        var.set(&nan).unwrap_or_else(|e| panic!("{name}: {e}"));
+    }
+    let err = drive_supervised(
+        &t,
+        &SimConfig::default(),
+        9,
+        &mut r,
+        &mut PolicyDriver::new(&net),
+        &SafetyConfig::default(),
+        Criterion::Supervisor,
+        |_, _, _| Ok(true),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("short_straight.toml") && err.contains("NaN"),
+        "{err}"
+    );
+    // Alone at the wheel (the evaluation's drive), the same.
+    let err = lanekeep_imitation::experiment::workers::drive_policy(
+        &t,
+        &SimConfig::default(),
+        9,
+        &mut r,
+        &net,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("decision 0") && err.contains("NaN"), "{err}");
+}
