@@ -354,7 +354,7 @@ fn the_learned_safety_classifier_can_stand_in_for_the_rule() {
     let share = it.classifier_unsafe_share.expect("recorded");
     assert!((0.0..=1.0).contains(&share), "{share}");
     assert!(it.samples > 0);
-    // With the rule (the default) there is none.
+    // With the rule there is none.
     let plain = run_experiment(
         &tmp("rule"),
         &ExperimentConfig {

@@ -1,8 +1,8 @@
 //! One iteration's data collection, in the thesis's two phases.
 //!
 //! - Phase one: the model fails a training track. It drives the failing training tracks
-//!   under the safety rule; the expert takes over where it fails, and those frames (plus
-//!   each takeover's trigger frame) are kept.
+//!   under the supervisor (or the configured safety criterion); the expert takes over
+//!   where it fails, and those frames (each takeover's trigger frame included) are kept.
 //! - Phase two: it finishes both training tracks but not the test track. The curves of
 //!   the training tracks most like the test-track failure (same turn direction, nearest
 //!   radius) are driven from a little before to a little after, with seeded steering
@@ -122,8 +122,8 @@ pub fn needs_data(cfg: &ExperimentConfig, tracks: &[NamedTrack], previous: &[Run
 
 /// Collects iteration `iteration`'s data for `algorithm` with `net` (the previous
 /// iteration's model) into `writer`, given that model's evaluation `previous`.
-/// `beta` is DAgger's expert share; `classifier`, when given, replaces the safety rule's
-/// disagreement criterion. `progress(samples, budget)` after every run.
+/// `beta` is DAgger's expert share; `classifier` is the learned safety classifier of
+/// `collection.safety = "classifier"`. `progress(samples, budget)` after every run.
 #[expect(
     clippy::too_many_arguments,
     reason = "the closed loop's parts, each distinct"

@@ -243,7 +243,8 @@ impl Default for CollectionConfig {
 pub struct EvalConfig {
     /// Runs per track per iteration (seeded perturbations differ per run).
     pub runs: u32,
-    /// Also drive each run under the safety rule and count the expert's takeovers needed
+    /// Also drive each run under the supervisor (or SafeDAgger's rule, see
+    /// [`SafetyMode::evaluation_criterion`]) and count the expert's takeovers needed
     /// to get through the whole track.
     pub takeovers: bool,
     /// More tracks driven in every evaluation round and reported in their own columns,

@@ -110,8 +110,8 @@ pub struct Evaluated {
 }
 
 /// The evaluation round: `net` drives every track `evaluation.runs` times alone (distance
-/// driven) and, with `evaluation.takeovers`, once more per run under the safety rule
-/// (takeovers needed). Runs go in parallel; each has its own seed, the same for every
+/// driven) and, with `evaluation.takeovers`, once more per run under the collection's
+/// safety criterion (takeovers needed). Runs go in parallel; each has its own seed, the same for every
 /// algorithm and iteration, so results do not depend on the thread count.
 pub fn evaluate(
     cfg: &ExperimentConfig,
