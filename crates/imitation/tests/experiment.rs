@@ -478,6 +478,22 @@ fn configs_name_the_file_and_the_field() {
     std::fs::write(&p, "[tracks]\ntrain = [\"a.toml\"]\ntest = \"a.toml\"\n").unwrap();
     let e = ExperimentConfig::load(&p).unwrap_err().to_string();
     assert!(e.contains("share the file name"), "{e}");
+    // Zero epochs train nothing; no validation fraction leaves no MSE to report.
+    for (bad, field) in [
+        ("[train]\nepochs = 0\n", "epochs"),
+        (
+            "[train]\nvalidation_fraction = 0.0\n",
+            "validation_fraction",
+        ),
+    ] {
+        std::fs::write(
+            &p,
+            format!("[tracks]\ntrain = [\"a.toml\"]\ntest = \"b.toml\"\n{bad}"),
+        )
+        .unwrap();
+        let e = ExperimentConfig::load(&p).unwrap_err().to_string();
+        assert!(e.contains("bad.toml") && e.contains(field), "{e}");
+    }
     let e = ExperimentConfig::preset("nope", &repo())
         .unwrap_err()
         .to_string();

@@ -51,6 +51,9 @@ impl TrainConfig {
     /// Checks ranges.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(PolicyError::Config(m));
+        if self.epochs == 0 {
+            return bad("epochs must be at least 1 (zero epochs would train nothing)".into());
+        }
         if self.batch_size == 0 {
             return bad("batch_size must be at least 1".into());
         }

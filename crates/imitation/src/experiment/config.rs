@@ -549,6 +549,13 @@ impl ExperimentConfig {
             return Err("evaluation.runs must be at least 1".into());
         }
         self.train.validate().map_err(|e| format!("train: {e}"))?;
+        if self.train.validation_fraction <= 0.0 {
+            return Err(
+                "train.validation_fraction must be above 0: the experiment reports validation \
+                 and previous-data MSE on held-out examples"
+                    .into(),
+            );
+        }
         if self.aggregate.epochs == 0 || self.base.epochs == Some(0) {
             return Err("aggregate.epochs and base.epochs must be at least 1".into());
         }

@@ -269,6 +269,21 @@ pub(super) fn run_iteration(
     let (prev_frames, prev_labels) = examples_of(&prev_ds, held_out)?;
     let previous_data_mse = mse_on(&net, &prev_frames, &prev_labels)?;
     drop(prev_frames);
+    let validation_mse = report.validation_mse.last().copied().unwrap_or(f64::NAN);
+    // A metric that is not a number stops the iteration here, with its name, instead of
+    // reaching results.json as null.
+    for (name, v) in [
+        ("validation MSE", validation_mse),
+        ("MSE on the new data", current_data_mse),
+        ("MSE on the previous data", previous_data_mse),
+    ] {
+        if !v.is_finite() {
+            return Err(ImitationError::Config(format!(
+                "{} iteration {i}: the {name} is {v} (nothing was saved for this iteration)",
+                a.as_str()
+            )));
+        }
+    }
     // Where each anchor's Fisher came from, for outside checks: the previous model's
     // anchors, then this iteration's.
     let mut anchors: Vec<serde_json::Value> = ck
@@ -317,7 +332,7 @@ pub(super) fn run_iteration(
         train_examples: report.train_examples,
         validation_examples: report.validation_examples,
         epochs,
-        validation_mse: report.validation_mse.last().copied().unwrap_or(f64::NAN),
+        validation_mse,
         ewc_penalty: report.ewc_penalty.clone(),
         ewc_penalty_share: report.ewc_penalty_share.clone(),
         current_data_mse,

@@ -31,7 +31,13 @@ impl Split {
         let mut order: Vec<usize> = (0..len).collect();
         order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(stream_seed));
         let n_f = fisher.min(len);
-        let n_v = ((len - n_f) as f64 * validation_fraction).round() as usize;
+        // At least one validation example whenever there is a fraction and two to split,
+        // so that the validation MSE is a number.
+        let rest = len - n_f;
+        let mut n_v = (rest as f64 * validation_fraction).round() as usize;
+        if validation_fraction > 0.0 && rest >= 2 {
+            n_v = n_v.clamp(1, rest - 1);
+        }
         let sorted = |s: &[usize]| {
             let mut v = s.to_vec();
             v.sort_unstable();
@@ -110,6 +116,9 @@ mod tests {
         assert_ne!(s, Split::new(901, 80, 0.1, 8));
         let none = Split::new(10, 0, 0.0, 1);
         assert_eq!(none.train.len(), 10);
+        // A small dataset still gets one validation example (and keeps one to train on).
+        let small = Split::new(8, 3, 0.1, 1);
+        assert_eq!((small.validation.len(), small.train.len()), (1, 4));
     }
 
     #[test]
