@@ -64,6 +64,16 @@ pub fn load_results(dir: &Path) -> Result<Results> {
     })
 }
 
+/// The last iteration `a` ran (0 when it ran none: only the base model).
+pub fn last_iteration(r: &Results, a: Algorithm) -> u32 {
+    r.iterations
+        .iter()
+        .filter(|x| x.algorithm == a)
+        .map(|x| x.iteration)
+        .max()
+        .unwrap_or(0)
+}
+
 /// The first iteration at which `a` finished every run on every track (the training
 /// tracks and the test track; extra evaluation tracks do not count).
 pub fn first_all_finished(r: &Results, a: Algorithm) -> Option<u32> {
@@ -356,13 +366,7 @@ pub fn summary_md(
     s.push_str("| Algorithm | first iteration with every run finished | last iteration run | test track at the last iteration | the thesis |\n|---|---|---|---|---|\n");
     let test = r.tracks.last().cloned().unwrap_or_default();
     for &a in &r.algorithms {
-        let last = r
-            .iterations
-            .iter()
-            .filter(|x| x.algorithm == a)
-            .map(|x| x.iteration)
-            .max()
-            .unwrap_or(0);
+        let last = last_iteration(r, a);
         let runs: Vec<&RunResult> = r
             .runs
             .iter()

@@ -7,7 +7,7 @@ use std::fmt::Write as _;
 
 use lanekeep_imitation::experiment::{Algorithm, ExperimentConfig, Results, RunResult};
 
-use crate::experiment::first_all_finished;
+use crate::experiment::{first_all_finished, last_iteration};
 use crate::tables::completion;
 use crate::thesis::{Thesis, ThesisAlgorithm};
 
@@ -116,14 +116,7 @@ fn algorithm_section(r: &Results, a: Algorithm, t: &ThesisAlgorithm, test_len: f
         .find(|(x, _)| *x == a)
         .map(|(_, p)| p)
         .unwrap_or_default();
-    let ours_last = r
-        .iterations
-        .iter()
-        .filter(|x| x.algorithm == a)
-        .map(|x| x.iteration)
-        .max()
-        .unwrap_or(0);
-    let last = ours_last.max(t.iterations_run);
+    let last = last_iteration(r, a).max(t.iterations_run);
     let mut s = format!("## {} (thesis table {})\n\n", a.label(), t.table);
     let _ = writeln!(
         s,
