@@ -37,12 +37,35 @@
 //!
 //! Coordinates are metres on a flat ground plane, x east and y north. Unknown keys are an
 //! error everywhere, so a typo never silently falls back to a default.
+//!
+//! Every size is bounded before anything is sampled, meshed or allocated from it (the
+//! `MAX_*` and `MIN_*` constants below): a finite but absurd value (a 1e12 m straight, a
+//! million elements, 1 mm dashes over 100 km) is an error naming the field and the limit,
+//! never an out-of-memory abort.
 
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, TrackError};
+
+/// Largest track file read, bytes (the thesis's tracks are ~3 KiB).
+pub const MAX_FILE_BYTES: u64 = 1 << 20;
+/// Most `[[element]]` entries in one route.
+pub const MAX_ELEMENTS: usize = 10_000;
+/// Longest route, metres (the thesis's longest is 1,939 m).
+pub const MAX_ROUTE_M: f64 = 100_000.0;
+/// Largest |start coordinate|, metres: the renderer works in float32, whose resolution
+/// at 100 km is still under a centimetre.
+pub const MAX_COORDINATE_M: f64 = 100_000.0;
+/// Widest lane, metres.
+pub const MAX_LANE_WIDTH_M: f64 = 10.0;
+/// Widest road, metres.
+pub const MAX_ROAD_WIDTH_M: f64 = 40.0;
+/// Shortest centre-line dash or gap, metres (bounds the marking meshes).
+pub const MIN_DASH_M: f64 = 0.1;
+/// Longest name or description, characters.
+pub const MAX_TEXT_CHARS: usize = 1_000;
 
 /// Cross-section of the road.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -223,6 +246,17 @@ fn field_err(path: &Path, field: &str, reason: impl Into<String>) -> TrackError 
     }
 }
 
+fn at_most(path: &Path, field: &str, v: f64, max: f64) -> Result<()> {
+    if v > max {
+        return Err(field_err(
+            path,
+            field,
+            format!("{v} is above the limit of {max}"),
+        ));
+    }
+    Ok(())
+}
+
 fn positive(path: &Path, field: &str, v: f64) -> Result<()> {
     if !v.is_finite() {
         return Err(field_err(
@@ -247,6 +281,18 @@ impl TrackSpec {
         let road = file.road;
         positive(path, "road.lane_width_m", road.lane_width_m)?;
         positive(path, "road.road_width_m", road.road_width_m)?;
+        at_most(
+            path,
+            "road.lane_width_m",
+            road.lane_width_m,
+            MAX_LANE_WIDTH_M,
+        )?;
+        at_most(
+            path,
+            "road.road_width_m",
+            road.road_width_m,
+            MAX_ROAD_WIDTH_M,
+        )?;
         if road.road_width_m < 2.0 * road.lane_width_m {
             return Err(field_err(
                 path,
@@ -261,6 +307,16 @@ impl TrackSpec {
         positive(path, "markings.line_width_m", m.line_width_m)?;
         positive(path, "markings.dash_m", m.dash_m)?;
         positive(path, "markings.gap_m", m.gap_m)?;
+        for (field, v) in [("markings.dash_m", m.dash_m), ("markings.gap_m", m.gap_m)] {
+            if v < MIN_DASH_M {
+                return Err(field_err(
+                    path,
+                    field,
+                    format!("{v} is below the limit of {MIN_DASH_M}"),
+                ));
+            }
+            at_most(path, field, v, MAX_ROUTE_M)?;
+        }
         if m.line_width_m >= road.lane_width_m {
             return Err(field_err(
                 path,
@@ -276,12 +332,31 @@ impl TrackSpec {
             if !v.is_finite() {
                 return Err(field_err(path, field, format!("must be finite, got {v}")));
             }
+            if field != "start.heading_deg" {
+                at_most(path, field, v.abs(), MAX_COORDINATE_M)?;
+            }
         }
+        at_most(
+            path,
+            "start.heading_deg",
+            file.start.heading_deg.abs(),
+            360.0,
+        )?;
         if file.element.is_empty() {
             return Err(field_err(
                 path,
                 "element",
                 "the route has no [[element]] entries",
+            ));
+        }
+        if file.element.len() > MAX_ELEMENTS {
+            return Err(field_err(
+                path,
+                "element",
+                format!(
+                    "{} entries are above the limit of {MAX_ELEMENTS}",
+                    file.element.len()
+                ),
             ));
         }
         let elements = file
@@ -290,6 +365,14 @@ impl TrackSpec {
             .enumerate()
             .map(|(i, table)| parse_element(path, i + 1, table))
             .collect::<Result<Vec<_>>>()?;
+        let route: f64 = elements.iter().map(|e| e.length_m).sum();
+        if route > MAX_ROUTE_M {
+            return Err(field_err(
+                path,
+                "element",
+                format!("the route is {route} m long, above the limit of {MAX_ROUTE_M} m"),
+            ));
+        }
         let name = file.name.unwrap_or_else(|| {
             path.file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
@@ -298,9 +381,20 @@ impl TrackSpec {
         if name.trim().is_empty() {
             return Err(field_err(path, "name", "must not be empty"));
         }
+        let description = file.description.unwrap_or_default();
+        for (field, text) in [("name", &name), ("description", &description)] {
+            let n = text.chars().count();
+            if n > MAX_TEXT_CHARS {
+                return Err(field_err(
+                    path,
+                    field,
+                    format!("{n} characters are above the limit of {MAX_TEXT_CHARS}"),
+                ));
+            }
+        }
         Ok(Self {
             name,
-            description: file.description.unwrap_or_default(),
+            description,
             road,
             markings: m,
             start: file.start,
@@ -330,6 +424,11 @@ fn parse_element(path: &Path, number: usize, table: toml::Table) -> Result<Eleme
         }
         if v <= 0.0 {
             return Err(err(format!("{what} must be positive, got {v}")));
+        }
+        if v > MAX_ROUTE_M {
+            return Err(err(format!(
+                "{what} {v} is above the limit of {MAX_ROUTE_M}"
+            )));
         }
         Ok(())
     };

@@ -48,6 +48,7 @@ pub mod format;
 pub mod frenet;
 pub mod geometry;
 mod index;
+mod read;
 mod track;
 
 pub use curves::{Curve, sequences};
@@ -57,4 +58,5 @@ pub use format::{
 };
 pub use frenet::{Frenet, Projector};
 pub use geometry::{CurvePoint, wrap_angle};
+pub use read::read_capped;
 pub use track::{DEFAULT_SAMPLE_SPACING_M, Limits, PlacedElement, Sample, Track};

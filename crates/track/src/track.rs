@@ -21,6 +21,33 @@ pub struct Limits {
     pub sample_spacing_m: f64,
 }
 
+impl Limits {
+    /// Finest sample spacing allowed, metres (a 100 km route then has 2 million samples).
+    pub const MIN_SAMPLE_SPACING_M: f64 = 0.05;
+
+    fn check(&self, path: &Path) -> Result<()> {
+        let spacing = self.sample_spacing_m;
+        if !(Self::MIN_SAMPLE_SPACING_M..=10.0).contains(&spacing) {
+            return Err(TrackError::Field {
+                path: path.to_path_buf(),
+                field: "limits.sample_spacing_m".into(),
+                reason: format!(
+                    "{spacing} is outside the limits {}..=10",
+                    Self::MIN_SAMPLE_SPACING_M
+                ),
+            });
+        }
+        if !(self.min_turn_radius_m.is_finite() && self.min_turn_radius_m >= 0.0) {
+            return Err(TrackError::Field {
+                path: path.to_path_buf(),
+                field: "limits.min_turn_radius_m".into(),
+                reason: format!("must be finite and >= 0, got {}", self.min_turn_radius_m),
+            });
+        }
+        Ok(())
+    }
+}
+
 impl Default for Limits {
     fn default() -> Self {
         Self {
@@ -70,9 +97,11 @@ impl Track {
     /// Reads, validates and samples a track file with default limits.
     pub fn load(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| TrackError::Io {
-            path: path.to_path_buf(),
-            source,
+        let text = crate::read_capped(path, crate::format::MAX_FILE_BYTES).map_err(|source| {
+            TrackError::Io {
+                path: path.to_path_buf(),
+                source,
+            }
         })?;
         Self::from_toml_str(&text, path, &Limits::default())
     }
@@ -85,6 +114,7 @@ impl Track {
 
     /// Validates and samples a parsed spec.
     pub fn from_spec(spec: TrackSpec, path: &Path, limits: &Limits) -> Result<Self> {
+        limits.check(path)?;
         check_radii(&spec, path, limits)?;
         let mut point = CurvePoint {
             x: spec.start.x_m,

@@ -415,3 +415,123 @@ fn the_same_road_is_recognised_under_another_name_and_start() {
         assert!(!te.same_road_as(&m));
     }
 }
+
+#[test]
+fn finite_but_absurd_sizes_are_refused_naming_the_field_and_the_limit() {
+    let straight = |len: &str| format!("[[element]]\ntype = \"straight\"\nlength_m = {len}\n");
+    for (text, want) in [
+        (
+            straight("1e12"),
+            "element #1 (straight): length_m 1000000000000 is above the limit",
+        ),
+        (
+            format!(
+                "[road]\nlane_width_m = 3.5\nroad_width_m = 1e6\n{}",
+                straight("10")
+            ),
+            "road.road_width_m: 1000000 is above the limit",
+        ),
+        (
+            format!("[markings]\ndash_m = 1e-6\n{}", straight("10")),
+            "markings.dash_m: 0.000001 is below the limit",
+        ),
+        (
+            format!("[start]\nx_m = 1e300\n{}", straight("10")),
+            "start.x_m",
+        ),
+        (
+            straight("60000").repeat(2),
+            "the route is 120000 m long, above the limit",
+        ),
+        (
+            straight("1").repeat(10_001),
+            "10001 entries are above the limit",
+        ),
+        (
+            "[[element]]\ntype = \"arc\"\nradius_m = 1e9\ndirection = \"left\"\nlength_m = 10\n"
+                .to_string(),
+            "radius_m 1000000000 is above the limit",
+        ),
+    ] {
+        let e = err(&text);
+        assert!(
+            e.contains("mem/fixture.toml") && e.contains(want),
+            "{want}: {e}"
+        );
+    }
+    // A caller's own limits are checked too: a sampling so fine it could not fit memory.
+    let e = Track::from_toml_str(
+        &straight("10"),
+        Path::new("mem/fixture.toml"),
+        &Limits {
+            sample_spacing_m: 1e-12,
+            ..Limits::default()
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("limits.sample_spacing_m"), "{e}");
+    // A file too large to be a track is not read.
+    let dir = std::env::temp_dir().join(format!("lanekeep-track-big-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let big = dir.join("big.toml");
+    std::fs::write(&big, "#".repeat(2 << 20)).unwrap();
+    let e = Track::load(&big).unwrap_err().to_string();
+    assert!(e.contains("big.toml") && e.contains("limit"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// One `[[element]]` with any numbers (including absurd ones) in its fields.
+fn element() -> impl proptest::strategy::Strategy<Value = String> {
+    use proptest::prelude::*;
+    let num = prop_oneof![
+        -1e3f64..1e6,
+        Just(0.0),
+        Just(1e300),
+        Just(f64::MIN_POSITIVE),
+        any::<f64>(),
+    ];
+    (0usize..4, num.clone(), num.clone(), num, any::<bool>()).prop_map(|(kind, a, b, c, left)| {
+        let dir = if left { "left" } else { "right" };
+        match kind {
+            0 => format!("[[element]]\ntype = \"straight\"\nlength_m = {a:?}\n"),
+            1 => format!(
+                "[[element]]\ntype = \"arc\"\nradius_m = {a:?}\ndirection = \"{dir}\"\nangle_deg = {b:?}\n"
+            ),
+            2 => format!(
+                "[[element]]\ntype = \"clothoid\"\nlength_m = {a:?}\ndirection = \"{dir}\"\nfrom_radius_m = {b:?}\nto_radius_m = {c:?}\n"
+            ),
+            _ => format!("[[element]]\ntype = \"arc\"\nradius_m = {a:?}\ndirection = \"{dir}\"\nlength_m = {b:?}\n"),
+        }
+    })
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(200))]
+
+    /// Any route of up to 12 elements with any numbers, under any road and markings:
+    /// a track or an error naming the file, never a panic or an unbounded allocation.
+    #[test]
+    fn any_track_file_parses_or_fails_cleanly(
+        elements in proptest::collection::vec(element(), 0..12),
+        lane in proptest::prelude::any::<f64>(),
+        road in -1.0f64..1e7,
+        dash in proptest::prelude::any::<f64>(),
+        x in proptest::prelude::any::<f64>(),
+    ) {
+        let text = format!(
+            "[road]\nlane_width_m = {lane:?}\nroad_width_m = {road:?}\n[markings]\ndash_m = {dash:?}\n[start]\nx_m = {x:?}\n{}",
+            elements.concat()
+        );
+        match parse(&text) {
+            Ok(t) => proptest::prop_assert!(t.length() <= lanekeep_track::format::MAX_ROUTE_M),
+            Err(e) => proptest::prop_assert!(e.to_string().contains("mem/fixture.toml"), "{}", e),
+        }
+    }
+
+    /// Arbitrary bytes as a track file.
+    #[test]
+    fn any_bytes_parse_or_fail_cleanly(bytes in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..512)) {
+        let _ = parse(&String::from_utf8_lossy(&bytes));
+    }
+}
