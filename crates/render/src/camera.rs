@@ -90,6 +90,18 @@ impl CameraConfig {
                 self.supersample
             ));
         }
+        for (name, v) in [
+            ("input_width", self.input_width),
+            ("input_height", self.input_height),
+        ] {
+            if v * self.supersample > 4096 {
+                return Err(format!(
+                    "camera.{name}: {v} x supersample {} = {} pixels is above the limit of 4096",
+                    self.supersample,
+                    v * self.supersample
+                ));
+            }
+        }
         Ok(())
     }
 

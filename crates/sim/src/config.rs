@@ -153,40 +153,48 @@ impl SimConfig {
                 ),
             ));
         }
-        let pos = |field: &str, v: f64| -> Result<()> {
-            if v.is_finite() && v > 0.0 {
+        // Every number has a range, so a finite but absurd value (a 1 km car, a timeout
+        // of a year, a crawl at 1e-9 km/h that never ends) is refused here, not met as an
+        // endless episode or an allocation that cannot be made.
+        let range = |field: &str, v: f64, lo: f64, hi: f64| -> Result<()> {
+            if v.is_finite() && v >= lo && v <= hi {
                 Ok(())
             } else {
-                Err(bad(
-                    field,
-                    format!("must be a positive finite number, got {v}"),
-                ))
+                Err(bad(field, format!("{v} is outside the limits {lo}..={hi}")))
             }
         };
-        let nonneg = |field: &str, v: f64| -> Result<()> {
-            if v.is_finite() && v >= 0.0 {
+        let positive = |field: &str, v: f64, hi: f64| -> Result<()> {
+            if v.is_finite() && v > 0.0 && v <= hi {
                 Ok(())
             } else {
-                Err(bad(field, format!("must be a finite number >= 0, got {v}")))
+                Err(bad(field, format!("{v} is outside the limits (0, {hi}]")))
             }
         };
-        pos("speed_kmh", self.speed_kmh)?;
-        if self.speed_kmh > 120.0 {
+        range("speed_kmh", self.speed_kmh, 1.0, 120.0)?;
+        positive("timeout_factor", self.timeout_factor, 20.0)?;
+        if self.trajectory_every > self.physics_hz * 60 {
             return Err(bad(
-                "speed_kmh",
-                "above 120 km/h is outside what the car model is tuned for",
+                "trajectory_every",
+                format!(
+                    "{} is above the limit of one point a minute ({})",
+                    self.trajectory_every,
+                    self.physics_hz * 60
+                ),
             ));
         }
-        pos("timeout_factor", self.timeout_factor)?;
         let v = &self.vehicle;
-        pos("vehicle.length_m", v.length_m)?;
-        pos("vehicle.width_m", v.width_m)?;
-        pos("vehicle.wheelbase_m", v.wheelbase_m)?;
-        pos("vehicle.track_width_m", v.track_width_m)?;
-        pos("vehicle.mass_kg", v.mass_kg)?;
-        pos("vehicle.wheel_radius_m", v.wheel_radius_m)?;
-        pos("vehicle.max_wheel_angle_deg", v.max_wheel_angle_deg)?;
-        pos("vehicle.max_steer_rate_deg_s", v.max_steer_rate_deg_s)?;
+        positive("vehicle.length_m", v.length_m, 20.0)?;
+        positive("vehicle.width_m", v.width_m, 5.0)?;
+        positive("vehicle.wheelbase_m", v.wheelbase_m, 20.0)?;
+        positive("vehicle.track_width_m", v.track_width_m, 5.0)?;
+        range("vehicle.mass_kg", v.mass_kg, 50.0, 50_000.0)?;
+        positive("vehicle.wheel_radius_m", v.wheel_radius_m, 2.0)?;
+        positive("vehicle.max_wheel_angle_deg", v.max_wheel_angle_deg, 60.0)?;
+        positive(
+            "vehicle.max_steer_rate_deg_s",
+            v.max_steer_rate_deg_s,
+            3600.0,
+        )?;
         if v.wheelbase_m >= v.length_m {
             return Err(bad("vehicle.wheelbase_m", "must be shorter than the body"));
         }
@@ -203,11 +211,21 @@ impl SimConfig {
             ));
         }
         let n = &self.noise;
-        nonneg("noise.start_lateral_sd_m", n.start_lateral_sd_m)?;
-        nonneg("noise.start_lateral_max_m", n.start_lateral_max_m)?;
-        nonneg("noise.start_heading_sd_deg", n.start_heading_sd_deg)?;
-        nonneg("noise.start_heading_max_deg", n.start_heading_max_deg)?;
-        nonneg("noise.steering_sd", n.steering_sd)?;
+        range("noise.start_lateral_sd_m", n.start_lateral_sd_m, 0.0, 5.0)?;
+        range("noise.start_lateral_max_m", n.start_lateral_max_m, 0.0, 5.0)?;
+        range(
+            "noise.start_heading_sd_deg",
+            n.start_heading_sd_deg,
+            0.0,
+            90.0,
+        )?;
+        range(
+            "noise.start_heading_max_deg",
+            n.start_heading_max_deg,
+            0.0,
+            90.0,
+        )?;
+        range("noise.steering_sd", n.steering_sd, 0.0, 2.0)?;
         Ok(())
     }
 
@@ -227,6 +245,49 @@ mod tests {
         c.validate().unwrap();
         assert_eq!(c.steps_per_decision(), 12);
         assert!((c.min_turn_radius_m() - 4.676).abs() < 0.01);
+    }
+
+    #[test]
+    fn finite_but_absurd_values_are_refused_with_the_limit() {
+        for (cfg, field) in [
+            (
+                SimConfig {
+                    speed_kmh: 1e-9,
+                    ..SimConfig::default()
+                },
+                "speed_kmh",
+            ),
+            (
+                SimConfig {
+                    timeout_factor: 1e9,
+                    ..SimConfig::default()
+                },
+                "timeout_factor",
+            ),
+            (
+                SimConfig {
+                    vehicle: VehicleConfig {
+                        length_m: 1e6,
+                        ..VehicleConfig::default()
+                    },
+                    ..SimConfig::default()
+                },
+                "vehicle.length_m",
+            ),
+            (
+                SimConfig {
+                    noise: NoiseConfig {
+                        start_lateral_max_m: 1e12,
+                        ..NoiseConfig::default()
+                    },
+                    ..SimConfig::default()
+                },
+                "noise.start_lateral_max_m",
+            ),
+        ] {
+            let e = cfg.validate().unwrap_err().to_string();
+            assert!(e.contains(field) && e.contains("limits"), "{e}");
+        }
     }
 
     #[test]
