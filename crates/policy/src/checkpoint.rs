@@ -130,27 +130,106 @@ pub fn save_checkpoint(
     .map_err(|e| ck(&jpath, format!("cannot write: {e}")))
 }
 
+/// Largest checkpoint JSON read, bytes (PilotNet's is a few KiB plus the caller's info).
+pub const MAX_META_BYTES: u64 = 64 << 20;
+/// Most EWC anchors in one checkpoint (one is added per iteration).
+pub const MAX_ANCHORS: usize = 1_000;
+/// Bytes a safetensors file may hold beyond its tensors' data (the JSON header).
+const HEADER_ALLOWANCE: u64 = 16 << 20;
+
+fn read_capped(path: &Path, max: u64) -> Result<Vec<u8>> {
+    use std::io::Read;
+    let f = std::fs::File::open(path).map_err(|e| ck(path, format!("cannot read: {e}")))?;
+    let mut bytes = Vec::new();
+    f.take(max + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| ck(path, format!("cannot read: {e}")))?;
+    if bytes.len() as u64 > max {
+        return Err(ck(path, format!("larger than the limit of {max} bytes")));
+    }
+    Ok(bytes)
+}
+
 /// Loads a checkpoint saved by [`save_checkpoint`] onto `device`. Missing, corrupt,
-/// mismatched or wrongly shaped files are errors naming the file.
+/// mismatched, oversized or wrongly shaped files, an architecture outside
+/// [`crate::model::limits`] and non-finite weights are errors naming the file; nothing is
+/// allocated from a size before it has been checked.
 pub fn load_checkpoint(path: &Path, device: &Device) -> Result<Checkpoint> {
     let (wpath, jpath) = paths(path);
-    let text =
-        std::fs::read_to_string(&jpath).map_err(|e| ck(&jpath, format!("cannot read: {e}")))?;
-    let meta: Meta = serde_json::from_str(&text)
-        .map_err(|e| ck(&jpath, format!("not a lanekeep checkpoint: {e}")))?;
-    if meta.format != FORMAT || meta.version != VERSION {
+    let text = read_capped(&jpath, MAX_META_BYTES)?;
+    let text = String::from_utf8(text).map_err(|_| ck(&jpath, "not UTF-8 text"))?;
+    let meta = parse_meta(&text).map_err(|r| ck(&jpath, r))?;
+    let weights = read_capped(&wpath, weights_limit(&meta))?;
+    from_checked_parts(meta, &weights, &jpath, &wpath, device)
+}
+
+/// [`load_checkpoint`] from the two files' contents, `json_path` and `weights_path` naming
+/// them in errors: what a fuzzer or a caller holding the bytes in memory uses.
+pub fn checkpoint_from_bytes(
+    json: &str,
+    weights: &[u8],
+    json_path: &Path,
+    weights_path: &Path,
+    device: &Device,
+) -> Result<Checkpoint> {
+    let meta = parse_meta(json).map_err(|r| ck(json_path, r))?;
+    let limit = weights_limit(&meta);
+    if weights.len() as u64 > limit {
         return Err(ck(
-            &jpath,
-            format!(
-                "format {} v{} is not {FORMAT} v{VERSION}",
-                meta.format, meta.version
-            ),
+            weights_path,
+            format!("larger than the limit of {limit} bytes for this architecture"),
         ));
     }
-    let crc = crc_file(&wpath)?;
+    from_checked_parts(meta, weights, json_path, weights_path, device)
+}
+
+/// The JSON half parsed and every field checked against its limits.
+fn parse_meta(text: &str) -> std::result::Result<Meta, String> {
+    let meta: Meta =
+        serde_json::from_str(text).map_err(|e| format!("not a lanekeep checkpoint: {e}"))?;
+    if meta.format != FORMAT || meta.version != VERSION {
+        return Err(format!(
+            "format {} v{} is not {FORMAT} v{VERSION}",
+            meta.format, meta.version
+        ));
+    }
+    meta.architecture.validate().map_err(|e| e.to_string())?;
+    let count = meta.architecture.parameter_count();
+    if meta.parameter_count != count {
+        return Err(format!(
+            "parameter_count {} does not match the architecture's {count}",
+            meta.parameter_count
+        ));
+    }
+    if let Some(e) = &meta.ewc {
+        if e.anchors > MAX_ANCHORS {
+            return Err(format!(
+                "ewc.anchors: {} is above the limit of {MAX_ANCHORS}",
+                e.anchors
+            ));
+        }
+        Ewc::new(e.lambda, e.mode).map_err(|err| format!("ewc: {err}"))?;
+    }
+    Ok(meta)
+}
+
+/// Most bytes the weights file of `meta` can need: every tensor as float32, plus a header.
+fn weights_limit(meta: &Meta) -> u64 {
+    let copies = 1 + 2 * meta.ewc.as_ref().map_or(0, |e| e.anchors) as u64;
+    4 * meta.parameter_count as u64 * copies + HEADER_ALLOWANCE
+}
+
+fn from_checked_parts(
+    meta: Meta,
+    weights: &[u8],
+    jpath: &Path,
+    wpath: &Path,
+    device: &Device,
+) -> Result<Checkpoint> {
+    let crc = format!("{:08x}", crc32fast::hash(weights));
     if crc != meta.weights_crc32 {
         return Err(ck(
-            &wpath,
+            wpath,
             format!(
                 "checksum {crc} does not match {} in {}: corrupt, or not the weights saved with it",
                 meta.weights_crc32,
@@ -158,19 +237,46 @@ pub fn load_checkpoint(path: &Path, device: &Device) -> Result<Checkpoint> {
             ),
         ));
     }
-    let tensors = candle_core::safetensors::load(&wpath, device)
-        .map_err(|e| ck(&wpath, format!("not readable as safetensors: {e}")))?;
-    let net = PilotNet::new(meta.architecture.clone(), 0, device)?;
-    let take = |name: &str, shape: &[usize]| -> Result<Tensor> {
+    let tensors = candle_core::safetensors::load_buffer(weights, device)
+        .map_err(|e| ck(wpath, format!("not readable as safetensors: {e}")))?;
+    let net = PilotNet::new(meta.architecture.clone(), 0, device)
+        .map_err(|e| ck(jpath, e.to_string()))?;
+    // Every tensor taken is float32, of the architecture's shape, and finite (a Fisher
+    // also non-negative): a network of NaNs is refused here, not driven.
+    let take = |name: &str, shape: &[usize], non_negative: bool| -> Result<Tensor> {
         let t = tensors
             .get(name)
-            .ok_or_else(|| ck(&wpath, format!("tensor {name} is missing")))?;
+            .ok_or_else(|| ck(wpath, format!("tensor {name} is missing")))?;
         if t.dims() != shape {
             return Err(ck(
-                &wpath,
+                wpath,
                 format!(
                     "tensor {name} has shape {:?}, the architecture needs {shape:?}",
                     t.dims()
+                ),
+            ));
+        }
+        if t.dtype() != candle_core::DType::F32 {
+            return Err(ck(
+                wpath,
+                format!("tensor {name} is {:?}, not float32", t.dtype()),
+            ));
+        }
+        let values = t.flatten_all()?.to_vec1::<f32>()?;
+        if let Some((i, v)) = values
+            .iter()
+            .enumerate()
+            .find(|(_, v)| !v.is_finite() || (non_negative && **v < 0.0))
+        {
+            return Err(ck(
+                wpath,
+                format!(
+                    "tensor {name} holds {v} at element {i}: weights must be finite{}",
+                    if non_negative {
+                        " and a Fisher non-negative"
+                    } else {
+                        ""
+                    }
                 ),
             ));
         }
@@ -178,7 +284,7 @@ pub fn load_checkpoint(path: &Path, device: &Device) -> Result<Checkpoint> {
     };
     let mut values = BTreeMap::new();
     for (n, v) in net.params() {
-        values.insert(n.clone(), take(n, v.dims())?);
+        values.insert(n.clone(), take(n, v.dims(), false)?);
     }
     net.assign(&values)?;
     let ewc = match &meta.ewc {
@@ -191,10 +297,14 @@ pub fn load_checkpoint(path: &Path, device: &Device) -> Result<Checkpoint> {
                     params: BTreeMap::new(),
                 };
                 for (n, v) in net.params() {
-                    a.fisher
-                        .insert(n.clone(), take(&format!("ewc.{k}.fisher.{n}"), v.dims())?);
-                    a.params
-                        .insert(n.clone(), take(&format!("ewc.{k}.anchor.{n}"), v.dims())?);
+                    a.fisher.insert(
+                        n.clone(),
+                        take(&format!("ewc.{k}.fisher.{n}"), v.dims(), true)?,
+                    );
+                    a.params.insert(
+                        n.clone(),
+                        take(&format!("ewc.{k}.anchor.{n}"), v.dims(), false)?,
+                    );
                 }
                 e.anchors.push(a);
             }

@@ -21,7 +21,7 @@ pub mod ops;
 pub mod rehearsal;
 pub mod train;
 
-pub use checkpoint::{Checkpoint, load_checkpoint, save_checkpoint};
+pub use checkpoint::{Checkpoint, checkpoint_from_bytes, load_checkpoint, save_checkpoint};
 pub use error::{PolicyError, Result};
 pub use ewc::{
     Anchor, DEFAULT_FISHER_SAMPLES, DEFAULT_LAMBDA, Ewc, EwcMode, FisherKind, ParamMap,

@@ -80,7 +80,114 @@ impl Default for Architecture {
     }
 }
 
+/// Limits every architecture is checked against before a network is built from it (a
+/// checkpoint's JSON is input like any other): sizes that fit PilotNet-like networks many
+/// times over, and none that could overflow or exhaust memory.
+pub mod limits {
+    /// Most convolution layers.
+    pub const MAX_CONVS: usize = 8;
+    /// Most filters in one convolution.
+    pub const MAX_FILTERS: usize = 1024;
+    /// Largest kernel side.
+    pub const MAX_KERNEL: usize = 15;
+    /// Largest stride.
+    pub const MAX_STRIDE: usize = 8;
+    /// Most hidden dense layers.
+    pub const MAX_HIDDEN_LAYERS: usize = 8;
+    /// Widest hidden dense layer.
+    pub const MAX_WIDTH: usize = 16_384;
+    /// Most parameters in all (PilotNet has 484,091).
+    pub const MAX_PARAMETERS: usize = 50_000_000;
+    /// Longest name or normalisation text, characters.
+    pub const MAX_TEXT_CHARS: usize = 1_000;
+}
+
 impl Architecture {
+    /// Checks every size against [`limits`] and that each convolution fits the image
+    /// left by the ones before it; errors name the field (`convs[2].kernel`) and the limit.
+    pub fn validate(&self) -> Result<()> {
+        use limits::*;
+        let bad = |field: String, reason: String| {
+            Err(crate::error::PolicyError::Config(format!(
+                "architecture.{field}: {reason}"
+            )))
+        };
+        for (field, text) in [("name", &self.name), ("normalisation", &self.normalisation)] {
+            let n = text.chars().count();
+            if n > MAX_TEXT_CHARS {
+                return bad(
+                    field.into(),
+                    format!("{n} characters are above the limit of {MAX_TEXT_CHARS}"),
+                );
+            }
+        }
+        if self.convs.is_empty() || self.convs.len() > MAX_CONVS {
+            return bad(
+                "convs".into(),
+                format!(
+                    "{} layers is outside the limits 1..={MAX_CONVS}",
+                    self.convs.len()
+                ),
+            );
+        }
+        if self.hidden.len() > MAX_HIDDEN_LAYERS {
+            return bad(
+                "hidden".into(),
+                format!(
+                    "{} layers is above the limit of {MAX_HIDDEN_LAYERS}",
+                    self.hidden.len()
+                ),
+            );
+        }
+        let (mut h, mut w) = (INPUT_H, INPUT_W);
+        for (i, s) in self.convs.iter().enumerate() {
+            for (what, v, max) in [
+                ("filters", s.filters, MAX_FILTERS),
+                ("kernel", s.kernel, MAX_KERNEL),
+                ("stride", s.stride, MAX_STRIDE),
+            ] {
+                if !(1..=max).contains(&v) {
+                    return bad(
+                        format!("convs[{i}].{what}"),
+                        format!("{v} is outside the limits 1..={max}"),
+                    );
+                }
+            }
+            if s.kernel > h || s.kernel > w {
+                return bad(
+                    format!("convs[{i}].kernel"),
+                    format!(
+                        "{} does not fit the {h}x{w} image left by the layers before",
+                        s.kernel
+                    ),
+                );
+            }
+            h = (h - s.kernel) / s.stride + 1;
+            w = (w - s.kernel) / s.stride + 1;
+        }
+        for (i, &n) in self.hidden.iter().enumerate() {
+            if !(1..=MAX_WIDTH).contains(&n) {
+                return bad(
+                    format!("hidden[{i}]"),
+                    format!("{n} is outside the limits 1..={MAX_WIDTH}"),
+                );
+            }
+        }
+        // Every factor is bounded above, so this product cannot overflow a u64.
+        let count: u64 = self
+            .parameters()
+            .iter()
+            .map(|(_, s)| s.iter().map(|&d| d as u64).product::<u64>())
+            .sum();
+        if count > MAX_PARAMETERS as u64 {
+            return bad(
+                "parameters".into(),
+                format!("{count} is above the limit of {MAX_PARAMETERS}"),
+            );
+        }
+        Ok(())
+    }
+
     /// (height, width, channels) after the convolutions.
     pub fn conv_output(&self) -> (usize, usize, usize) {
         let (mut h, mut w, mut c) = (INPUT_H, INPUT_W, INPUT_C);
@@ -144,6 +251,7 @@ pub struct Dropout<'a> {
 impl PilotNet {
     /// A freshly initialised network (Glorot-uniform weights from `seed`, zero biases).
     pub fn new(arch: Architecture, seed: u64, device: &Device) -> Result<Self> {
+        arch.validate()?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut params = Vec::new();
         for (name, shape) in arch.parameters() {

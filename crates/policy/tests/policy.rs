@@ -2,6 +2,7 @@
 //! forgetting with and without EWC, checkpoints, determinism.
 
 use std::collections::BTreeMap;
+use std::path::Path;
 
 use candle_core::{Device, Tensor, Var};
 use lanekeep_policy::model::ConvSpec;
@@ -488,4 +489,164 @@ fn checkpoints_round_trip_bit_exactly_and_refuse_bad_files() {
             .contains("absent.json")
     );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Saves the tiny network as `dir/NAME` and returns its JSON as a value to edit.
+fn saved_tiny(dir: &Path, name: &str) -> serde_json::Value {
+    let net = PilotNet::new(tiny(), 1, &Device::Cpu).unwrap();
+    save_checkpoint(&dir.join(name), &net, None, serde_json::json!({})).unwrap();
+    serde_json::from_str(&std::fs::read_to_string(dir.join(format!("{name}.json"))).unwrap())
+        .unwrap()
+}
+
+#[test]
+fn a_checkpoint_is_validated_before_a_network_is_built_from_it() {
+    let dev = Device::Cpu;
+    let dir = std::env::temp_dir().join(format!("lanekeep-ckpt-limits-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // Architecture values that used to divide by zero, overflow or abort: each is an error
+    // naming the file, the field and the limit.
+    let cases: Vec<(&str, serde_json::Value, &str)> = vec![
+        ("/architecture/convs/0/stride", 0.into(), "convs[0].stride"),
+        (
+            "/architecture/convs/0/kernel",
+            1000.into(),
+            "convs[0].kernel",
+        ),
+        ("/architecture/convs/1/kernel", 12.into(), "does not fit"),
+        (
+            "/architecture/convs/0/filters",
+            1_000_000_000u64.into(),
+            "convs[0].filters",
+        ),
+        (
+            "/architecture/hidden/0",
+            (usize::MAX / 2).into(),
+            "hidden[0]",
+        ),
+        (
+            "/architecture/convs",
+            serde_json::json!([]),
+            "architecture.convs",
+        ),
+        ("/parameter_count", 7.into(), "parameter_count"),
+    ];
+    for (pointer, value, want) in cases {
+        let mut m = saved_tiny(&dir, "m");
+        *m.pointer_mut(pointer).unwrap() = value;
+        std::fs::write(dir.join("m.json"), m.to_string()).unwrap();
+        let e = load_checkpoint(&dir.join("m"), &dev)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("m.json") && e.contains(want), "{pointer}: {e}");
+    }
+    // An EWC section with a billion anchors is refused before any is looked for.
+    let mut m = saved_tiny(&dir, "m");
+    m["ewc"] = serde_json::json!({"lambda": 5000.0, "mode": {"mode": "per_task"}, "anchors": 1_000_000_000u64});
+    std::fs::write(dir.join("m.json"), m.to_string()).unwrap();
+    let e = load_checkpoint(&dir.join("m"), &dev)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("ewc.anchors") && e.contains("limit"), "{e}");
+
+    // A network of NaNs (saved with a valid checksum) is refused, naming the tensor.
+    let net = PilotNet::new(tiny(), 1, &dev).unwrap();
+    let mut values = std::collections::BTreeMap::new();
+    for (n, v) in net.params() {
+        let t = if n == "fc1.weight" {
+            (v.as_tensor() * f64::NAN).unwrap()
+        } else {
+            v.as_tensor().copy().unwrap()
+        };
+        values.insert(n.clone(), t);
+    }
+    net.assign(&values).unwrap();
+    save_checkpoint(&dir.join("nan"), &net, None, serde_json::json!({})).unwrap();
+    let e = load_checkpoint(&dir.join("nan"), &dev)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("nan.safetensors") && e.contains("fc1.weight") && e.contains("finite"),
+        "{e}"
+    );
+    // A weights file far larger than its architecture can need is not read.
+    let m = saved_tiny(&dir, "big");
+    let f = std::fs::File::create(dir.join("big.safetensors")).unwrap();
+    f.set_len(64 << 20).unwrap();
+    drop((f, m));
+    let e = load_checkpoint(&dir.join("big"), &dev)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("big.safetensors") && e.contains("limit"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+
+    /// Whatever the two files of a checkpoint hold, loading returns a value or an error:
+    /// never a panic, an abort or an allocation beyond the limits.
+    #[test]
+    fn any_checkpoint_bytes_load_or_fail_cleanly(
+        flips in proptest::collection::vec((0usize..4096, proptest::prelude::any::<u8>()), 0..8),
+        cut in 0usize..8192,
+        weights in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..256),
+    ) {
+        let net = PilotNet::new(tiny(), 1, &Device::Cpu).unwrap();
+        let dir = std::env::temp_dir().join(format!("lanekeep-ckpt-prop-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        save_checkpoint(&dir.join("p"), &net, None, serde_json::json!({})).unwrap();
+        let mut json = std::fs::read(dir.join("p.json")).unwrap();
+        for (at, byte) in flips {
+            let n = json.len();
+            json[at % n] = byte;
+        }
+        json.truncate(cut.max(1));
+        let text = String::from_utf8_lossy(&json);
+        let _ = lanekeep_policy::checkpoint_from_bytes(
+            &text,
+            &weights,
+            Path::new("p.json"),
+            Path::new("p.safetensors"),
+            &Device::Cpu,
+        );
+        let good = std::fs::read(dir.join("p.safetensors")).unwrap();
+        let _ = lanekeep_policy::checkpoint_from_bytes(
+            &text,
+            &good,
+            Path::new("p.json"),
+            Path::new("p.safetensors"),
+            &Device::Cpu,
+        );
+    }
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(256))]
+
+    /// Any numbers at all in an architecture: validation accepts or refuses them without
+    /// a panic or an overflow, and what it accepts has a parameter count within the limit.
+    #[test]
+    fn any_architecture_is_validated_without_overflow(
+        convs in proptest::collection::vec(
+            (proptest::prelude::any::<usize>(), 0usize..40, proptest::prelude::any::<usize>()),
+            0..10,
+        ),
+        hidden in proptest::collection::vec(proptest::prelude::any::<usize>(), 0..10),
+    ) {
+        let arch = Architecture {
+            name: "p".into(),
+            convs: convs
+                .into_iter()
+                .map(|(f, k, s)| ConvSpec { filters: f % 2048, kernel: k, stride: s % 16 })
+                .collect(),
+            hidden: hidden.into_iter().map(|h| h % 40_000).collect(),
+            normalisation: String::new(),
+        };
+        if arch.validate().is_ok() {
+            proptest::prop_assert!(
+                arch.parameter_count() <= lanekeep_policy::model::limits::MAX_PARAMETERS
+            );
+        }
+    }
 }
