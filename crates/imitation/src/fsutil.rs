@@ -1,9 +1,23 @@
-//! Writing files so that a crash never leaves one half-written.
+//! Writing files so that a crash never leaves one half-written, and reading them with a
+//! size limit checked before anything is allocated.
 
 use std::io::Write;
 use std::path::Path;
 
 use crate::error::{ImitationError, Result};
+
+/// Largest config file read (experiment and sweep configs, TOML), bytes.
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+/// Largest state file read (results.json, split.json, identity.json, train.json), bytes.
+pub const MAX_STATE_BYTES: u64 = 256 << 20;
+
+/// Reads a text file of at most `max_bytes`; errors name the file.
+pub fn read_text(path: &Path, max_bytes: u64) -> Result<String> {
+    lanekeep_track::read_capped(path, max_bytes).map_err(|source| ImitationError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
 
 /// Writes `bytes` to `path` through a temporary file in the same folder, synced and
 /// then renamed over `path`: readers see the old file or the new one, never a part.

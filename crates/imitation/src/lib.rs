@@ -25,6 +25,7 @@ pub mod error;
 pub mod experiment;
 pub mod fsutil;
 pub mod lock;
+pub mod paths;
 pub mod phase2;
 pub mod record;
 pub mod safety;
@@ -34,7 +35,9 @@ pub use camera_loop::{camera_pose, drive_with_camera, drive_with_camera_from};
 pub use classifier::{SafetyClassifier, safety_targets, train_classifier};
 pub use dataset::{Controller, Dataset, DatasetWriter, FrameShape, Manifest, SampleMeta};
 pub use error::{ImitationError, Result};
+pub use fsutil::{MAX_CONFIG_BYTES, MAX_STATE_BYTES, read_text};
 pub use lock::{LOCK_FILE, OutputLock};
+pub use paths::{check_apart, is_empty_folder, resolve};
 pub use phase2::{Perturbed, Stretch, curvature_near, similar_stretches};
 pub use record::{RecordPlan, RecordSummary, record_expert};
 pub use safety::{

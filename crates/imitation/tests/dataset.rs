@@ -201,8 +201,10 @@ fn bad_samples_and_existing_datasets_are_errors() {
         w.push(&frame(0), &m)
             .unwrap_err()
             .to_string()
-            .contains("not finite")
+            .contains("outside [-1, 1]")
     );
+    m.steering = 1.5;
+    assert!(w.push(&frame(0), &m).is_err(), "a label beyond full lock");
     assert!(w.push(&frame(0), &meta(0, "a,b")).is_err());
     w.commit().unwrap();
     assert!(
@@ -219,4 +221,140 @@ fn bad_samples_and_existing_datasets_are_errors() {
     assert!(DatasetWriter::create_or_append(&dir, other).is_err());
     assert_eq!(Dataset::open(&dir).unwrap().len(), 0);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Rewrites `dir/manifest.json` through `edit`.
+fn edit_manifest(dir: &Path, edit: impl FnOnce(&mut serde_json::Value)) {
+    let p = dir.join("manifest.json");
+    let mut m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    edit(&mut m);
+    std::fs::write(&p, m.to_string()).unwrap();
+}
+
+#[test]
+fn absurd_manifests_and_labels_are_refused_before_anything_is_allocated() {
+    let dir = tmp("limits");
+    write(&dir, 0..6, "train1");
+    let m0 = std::fs::read(dir.join("manifest.json")).unwrap();
+    type Edit = Box<dyn FnOnce(&mut serde_json::Value)>;
+    let cases: Vec<(Edit, &str)> = vec![
+        (
+            Box::new(|m| {
+                m["samples"] = u64::MAX.into();
+                m["labels"]["samples"] = u64::MAX.into();
+            }),
+            "samples",
+        ),
+        (
+            Box::new(|m| m["frame"]["width"] = 4_000_000_000u64.into()),
+            "frame",
+        ),
+        (Box::new(|m| m["frame"]["channels"] = 4.into()), "frame"),
+        (
+            Box::new(|m| m["chunks"][0]["file"] = "../frames-00000.bin".into()),
+            "chunks[0]: file",
+        ),
+        (
+            Box::new(|m| m["chunks"][0]["samples"] = (u64::MAX / 2).into()),
+            "chunks[0]: samples",
+        ),
+        (
+            Box::new(|m| m["chunks"][0]["bytes"] = 1.into()),
+            "cannot hold",
+        ),
+        (Box::new(|m| m["labels"]["bytes"] = 10.into()), "labels"),
+        (
+            Box::new(|m| m["labels"]["bytes"] = (1u64 << 40).into()),
+            "labels",
+        ),
+    ];
+    for (edit, want) in cases {
+        std::fs::write(dir.join("manifest.json"), &m0).unwrap();
+        edit_manifest(&dir, edit);
+        let e = err(&dir);
+        assert!(
+            e.contains("manifest.json") && e.contains(want),
+            "{want}: {e}"
+        );
+    }
+    std::fs::write(dir.join("manifest.json"), &m0).unwrap();
+    Dataset::open(&dir).unwrap();
+
+    // A label outside [-1, 1], with checksums that agree: refused, naming the line.
+    let lp = dir.join("labels.csv");
+    let labels = std::fs::read_to_string(&lp).unwrap();
+    let mut rows: Vec<String> = labels.lines().map(str::to_string).collect();
+    let mut f: Vec<String> = rows[2].split(',').map(str::to_string).collect();
+    f[2] = "5".into();
+    rows[2] = f.join(",");
+    let text = rows.join("\n") + "\n";
+    std::fs::write(&lp, &text).unwrap();
+    edit_manifest(&dir, |m| {
+        m["labels"]["bytes"] = (text.len() as u64).into();
+        m["labels"]["crc32"] = format!("{:08x}", crc32fast::hash(text.as_bytes())).into();
+    });
+    let e = err(&dir);
+    assert!(
+        e.contains("labels.csv") && e.contains("line 3") && e.contains("outside [-1, 1]"),
+        "{e}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_new_dataset_never_overwrites_files_it_did_not_write() {
+    let dir = tmp("foreign");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("labels.csv"), "my own labels").unwrap();
+    let e = DatasetWriter::create(&dir, SHAPE).unwrap_err().to_string();
+    assert!(e.contains("not empty"), "{e}");
+    assert_eq!(
+        std::fs::read(dir.join("labels.csv")).unwrap(),
+        b"my own labels"
+    );
+    assert!(DatasetWriter::create_or_append(&dir, SHAPE).is_err());
+    assert_eq!(
+        std::fs::read_dir(&dir).unwrap().count(),
+        1,
+        "nothing was added"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(128))]
+
+    /// Any numbers and names in a manifest: opening the dataset returns it or an error,
+    /// never panics, aborts or allocates from an unchecked count.
+    #[test]
+    fn any_manifest_opens_or_fails_cleanly(
+        samples in proptest::prelude::any::<u64>(),
+        width in proptest::prelude::any::<u32>(),
+        height in proptest::prelude::any::<u32>(),
+        channels in 0u32..5,
+        chunk_samples in proptest::prelude::any::<u64>(),
+        chunk_bytes in proptest::prelude::any::<u64>(),
+        labels_bytes in proptest::prelude::any::<u64>(),
+        labels_samples in proptest::prelude::any::<u64>(),
+        chunks in 0usize..3,
+        name in "[a-z./-]{0,20}",
+    ) {
+        let dir = tmp("prop");
+        write(&dir, 0..3, "t");
+        let entry = serde_json::json!({
+            "file": if name.is_empty() { "frames-00000.bin".to_string() } else { name },
+            "samples": chunk_samples, "bytes": chunk_bytes, "crc32": "00000000"
+        });
+        edit_manifest(&dir, |m| {
+            m["samples"] = samples.into();
+            m["frame"] = serde_json::json!({"width": width, "height": height, "channels": channels});
+            m["chunks"] = serde_json::Value::Array(vec![entry; chunks]);
+            m["labels"]["bytes"] = labels_bytes.into();
+            m["labels"]["samples"] = labels_samples.into();
+        });
+        let _ = Dataset::open(&dir);
+        let _ = DatasetWriter::append(&dir);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

@@ -32,6 +32,16 @@ pub const FORMAT: &str = "lanekeep-dataset";
 pub const VERSION: u32 = 1;
 /// Most frames in one chunk file.
 pub const MAX_CHUNK_SAMPLES: u64 = 4096;
+/// Most samples in one dataset (the thesis's largest aggregate is ~5,000).
+pub const MAX_SAMPLES: u64 = 10_000_000;
+/// Largest frame side, pixels.
+pub const MAX_FRAME_SIDE: u32 = 4096;
+/// Largest `manifest.json`, bytes.
+pub const MAX_MANIFEST_BYTES: u64 = 64 << 20;
+/// Longest `labels.csv` row, bytes (a real row is ~100).
+pub const MAX_LABEL_ROW_BYTES: u64 = 1024;
+/// Shortest possible `labels.csv` row, bytes: 13 columns, the shortest values.
+const MIN_LABEL_ROW_BYTES: u64 = 32;
 pub(crate) const LABELS: &str = "labels.csv";
 pub(crate) const MANIFEST: &str = "manifest.json";
 pub(crate) const HEADER: &str = "index,chunk,steering,iteration,track,run,decision,s_m,lateral_m,heading_error_rad,driver,safe,seed\n";
@@ -180,38 +190,94 @@ pub(crate) fn write_manifest(dir: &Path, m: &Manifest) -> Result<()> {
 
 pub(crate) fn read_manifest(dir: &Path) -> Result<Manifest> {
     let path = dir.join(MANIFEST);
-    let text = std::fs::read_to_string(&path).map_err(|e| io_err(&path, e))?;
+    let text =
+        lanekeep_track::read_capped(&path, MAX_MANIFEST_BYTES).map_err(|e| io_err(&path, e))?;
     let m: Manifest = serde_json::from_str(&text)
         .map_err(|e| bad(&path, format!("not a dataset manifest: {e}")))?;
+    check_manifest(&m).map_err(|reason| bad(&path, reason))?;
+    Ok(m)
+}
+
+/// Every count, size and name in a manifest within its limit, before anything is
+/// allocated or opened from it.
+pub(crate) fn check_manifest(m: &Manifest) -> std::result::Result<(), String> {
     if m.format != FORMAT {
-        return Err(bad(
-            &path,
-            format!("format is \"{}\", expected \"{FORMAT}\"", m.format),
-        ));
+        return Err(format!("format is \"{}\", expected \"{FORMAT}\"", m.format));
     }
     if m.version != VERSION {
-        return Err(bad(
-            &path,
-            format!(
-                "version {} is not supported (this build reads {VERSION})",
-                m.version
-            ),
+        return Err(format!(
+            "version {} is not supported (this build reads {VERSION})",
+            m.version
         ));
     }
-    if m.frame.channels != 3 || m.frame.width == 0 || m.frame.height == 0 {
-        return Err(bad(&path, "frame must be RGB with a positive size"));
+    let f = m.frame;
+    if f.channels != 3
+        || !(1..=MAX_FRAME_SIDE).contains(&f.width)
+        || !(1..=MAX_FRAME_SIDE).contains(&f.height)
+    {
+        return Err(format!(
+            "frame: {}x{}x{} must be RGB (3 channels) with sides of 1..={MAX_FRAME_SIDE} pixels",
+            f.width, f.height, f.channels
+        ));
     }
-    let chunk_total: u64 = m.chunks.iter().map(|c| c.samples).sum();
+    if m.samples > MAX_SAMPLES {
+        return Err(format!(
+            "samples: {} is above the limit of {MAX_SAMPLES}",
+            m.samples
+        ));
+    }
+    let fb = f.bytes() as u64;
+    let mut chunk_total = 0u64;
+    for (i, c) in m.chunks.iter().enumerate() {
+        let name = format!("frames-{i:05}.bin");
+        if c.file != name {
+            return Err(format!(
+                "chunks[{i}]: file {:?} is not {name:?} (chunk files are named by position, inside the folder)",
+                c.file
+            ));
+        }
+        if c.samples == 0 || c.samples > MAX_CHUNK_SAMPLES {
+            return Err(format!(
+                "chunks[{i}]: samples {} is outside the limits 1..={MAX_CHUNK_SAMPLES}",
+                c.samples
+            ));
+        }
+        if c.bytes != c.samples * fb {
+            return Err(format!(
+                "chunks[{i}]: {} bytes cannot hold {} frames of {fb} bytes",
+                c.bytes, c.samples
+            ));
+        }
+        chunk_total += c.samples;
+        if chunk_total > MAX_SAMPLES {
+            return Err(format!(
+                "chunks: more than the limit of {MAX_SAMPLES} samples"
+            ));
+        }
+    }
     if chunk_total != m.samples || m.labels.samples != m.samples {
-        return Err(bad(
-            &path,
-            format!(
-                "inconsistent counts: samples {}, in chunks {chunk_total}, in labels {}",
-                m.samples, m.labels.samples
-            ),
+        return Err(format!(
+            "inconsistent counts: samples {}, in chunks {chunk_total}, in labels {}",
+            m.samples, m.labels.samples
         ));
     }
-    Ok(m)
+    if m.labels.file != LABELS {
+        return Err(format!(
+            "labels: file {:?} is not {LABELS:?}",
+            m.labels.file
+        ));
+    }
+    // The rows' size bounds the sample count by what is really on disk (the file's
+    // length is checked before a row is read).
+    let most = HEADER.len() as u64 + m.samples * MAX_LABEL_ROW_BYTES;
+    let least = HEADER.len() as u64 + m.samples * MIN_LABEL_ROW_BYTES;
+    if !(least..=most).contains(&m.labels.bytes) {
+        return Err(format!(
+            "labels: {} bytes is outside the limits {least}..={most} for {} rows",
+            m.labels.bytes, m.samples
+        ));
+    }
+    Ok(())
 }
 
 mod reader;

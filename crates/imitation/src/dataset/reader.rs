@@ -5,8 +5,7 @@ use std::io::{BufRead, BufReader, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 use super::{
-    Controller, HEADER, LABELS, MANIFEST, Manifest, SampleMeta, bad, crc_of, hex, io_err,
-    read_manifest,
+    Controller, HEADER, LABELS, Manifest, SampleMeta, bad, crc_of, hex, io_err, read_manifest,
 };
 use crate::error::Result;
 
@@ -40,18 +39,8 @@ impl Dataset {
     /// Opens `dir`, checking sizes and CRC-32 of every file against the manifest.
     pub fn open(dir: &Path) -> Result<Self> {
         let manifest = read_manifest(dir)?;
-        let fb = manifest.frame.bytes() as u64;
         for c in &manifest.chunks {
             let p = dir.join(&c.file);
-            if c.bytes != c.samples * fb {
-                return Err(bad(
-                    &dir.join(MANIFEST),
-                    format!(
-                        "{}: {} bytes cannot hold {} frames",
-                        c.file, c.bytes, c.samples
-                    ),
-                ));
-            }
             let len = std::fs::metadata(&p).map_err(|e| io_err(&p, e))?.len();
             if len < c.bytes {
                 return Err(bad(
@@ -147,8 +136,23 @@ impl Dataset {
                 safe,
                 seed: num(&lp, ln, "seed", f[12])?,
             };
-            if !meta.steering.is_finite() {
-                return Err(bad(&lp, format!("line {ln}: steering is not finite")));
+            if !(-1.0..=1.0).contains(&meta.steering) {
+                return Err(bad(
+                    &lp,
+                    format!(
+                        "line {ln}: steering {} is outside [-1, 1] (a label is a steering command)",
+                        meta.steering
+                    ),
+                ));
+            }
+            for (name, v) in [
+                ("s_m", meta.s_m),
+                ("lateral_m", meta.lateral_m),
+                ("heading_error_rad", meta.heading_error_rad),
+            ] {
+                if !v.is_finite() {
+                    return Err(bad(&lp, format!("line {ln}: {name} {v} is not finite")));
+                }
             }
             location.push((chunk, within[chunk]));
             within[chunk] += 1;

@@ -25,13 +25,22 @@ pub struct DatasetWriter {
 impl DatasetWriter {
     /// Creates a new, empty dataset in `dir` (created if missing; must not hold one).
     pub fn create(dir: &Path, frame: FrameShape) -> Result<Self> {
-        std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
         if dir.join(MANIFEST).exists() {
             return Err(bad(
                 dir,
                 "already holds a dataset (append to it, or choose another folder)",
             ));
         }
+        // A new dataset goes into a new or empty folder only: files of the same names
+        // (labels.csv, frames-00000.bin) that something else wrote are never overwritten.
+        if !crate::paths::is_empty_folder(dir)? {
+            return Err(bad(
+                dir,
+                "is not empty and holds no dataset: a new dataset needs a new or empty folder \
+                 (nothing was written)",
+            ));
+        }
+        std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
         let labels_path = dir.join(LABELS);
         let mut labels = File::create(&labels_path).map_err(|e| io_err(&labels_path, e))?;
         labels
@@ -151,11 +160,17 @@ impl DatasetWriter {
                 ),
             ));
         }
-        if !meta.steering.is_finite() || !meta.s_m.is_finite() || !meta.lateral_m.is_finite() {
+        if !(-1.0..=1.0).contains(&meta.steering) {
             return Err(bad(
                 &self.dir,
-                "a sample's label or provenance is not finite",
+                format!("a sample's label {} is outside [-1, 1]", meta.steering),
             ));
+        }
+        if !meta.s_m.is_finite()
+            || !meta.lateral_m.is_finite()
+            || !meta.heading_error_rad.is_finite()
+        {
+            return Err(bad(&self.dir, "a sample's provenance is not finite"));
         }
         if meta.track.contains([',', '"', '\n']) {
             return Err(bad(
