@@ -152,6 +152,19 @@ pub fn run(args: &DriveArgs) -> Result<()> {
     if args.supervised && args.driver != DriverKind::Policy {
         anyhow::bail!("--supervised needs --driver policy (the expert supervises the policy)");
     }
+    let model_files: Vec<PathBuf> = args
+        .model
+        .iter()
+        .flat_map(|m| [m.with_extension("json"), m.with_extension("safetensors")])
+        .collect();
+    let mut inputs: Vec<&std::path::Path> = args.tracks.iter().map(|t| t.as_path()).collect();
+    inputs.extend(model_files.iter().map(|m| m.as_path()));
+    inputs.extend(args.sim_config.as_deref());
+    inputs.extend(args.camera.as_deref());
+    lanekeep_imitation::check_apart(&args.out, &inputs, "output folder")?;
+    if let Some(frames) = &args.frames {
+        lanekeep_imitation::check_apart(frames, &inputs, "frames folder")?;
+    }
     let tracks = load_tracks(&args.tracks)?;
     let cfg = load_sim_config(args.sim_config.as_deref())?;
     let cam = crate::output::load_camera_config(args.camera.as_deref())?;
@@ -162,7 +175,11 @@ pub fn run(args: &DriveArgs) -> Result<()> {
             cam.input_height
         );
     }
-    let _lock = lanekeep_imitation::OutputLock::folder(&args.out, "lanekeep drive")?;
+    let _lock = lanekeep_imitation::OutputLock::claim_folder(
+        &args.out,
+        "lanekeep drive",
+        "lanekeep drive",
+    )?;
     let traj_dir = args.out.join("trajectories");
     ensure_dir(&traj_dir)?;
     let driver_name = make_driver(args, net.as_ref()).name().to_string();

@@ -109,6 +109,9 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
             bail!("invalid experiment: {e}");
         }
         let dir = args.out.clone().unwrap_or_else(|| fresh_dir(&cfg.name));
+        if let Some(config) = &args.config {
+            lanekeep_imitation::check_apart(&dir, &[config], "experiment folder")?;
+        }
         (cfg, dir, Mode::Fresh)
     };
     eprintln!(

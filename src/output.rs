@@ -8,6 +8,9 @@ use lanekeep_sim::SimConfig;
 use lanekeep_track::Track;
 use serde::Serialize;
 
+/// Largest sim or camera config read, bytes.
+const CONFIG_LIMIT_BYTES: u64 = 1 << 20;
+
 /// A track with the name runs are filed under: the file stem.
 pub struct NamedTrack {
     /// File stem (`train1` for `tracks/train1.toml`).
@@ -41,7 +44,7 @@ pub fn load_sim_config(path: Option<&Path>) -> Result<SimConfig> {
     let cfg = match path {
         None => SimConfig::default(),
         Some(p) => {
-            let text = std::fs::read_to_string(p)
+            let text = lanekeep_track::read_capped(p, CONFIG_LIMIT_BYTES)
                 .with_context(|| format!("{}: cannot read sim config", p.display()))?;
             toml::from_str(&text)
                 .map_err(|e| anyhow::anyhow!("{}: {}", p.display(), e.to_string().trim_end()))?
@@ -60,7 +63,7 @@ pub fn load_camera_config(path: Option<&Path>) -> Result<lanekeep_render::Camera
     let cam = match path {
         None => lanekeep_render::CameraConfig::default(),
         Some(p) => {
-            let text = std::fs::read_to_string(p)
+            let text = lanekeep_track::read_capped(p, CONFIG_LIMIT_BYTES)
                 .with_context(|| format!("{}: cannot read camera config", p.display()))?;
             toml::from_str(&text)
                 .map_err(|e| anyhow::anyhow!("{}: {}", p.display(), e.to_string().trim_end()))?

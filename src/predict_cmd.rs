@@ -33,15 +33,15 @@ pub struct PredictArgs {
 
 /// `lanekeep predict`.
 pub fn run(args: &PredictArgs) -> Result<()> {
-    let out_abs = std::path::absolute(&args.out).unwrap_or_else(|_| args.out.clone());
-    let ds_abs = std::path::absolute(&args.dataset).unwrap_or_else(|_| args.dataset.clone());
-    if out_abs.starts_with(&ds_abs) {
-        anyhow::bail!(
-            "{}: the output is inside the dataset it reads ({})",
-            args.out.display(),
-            args.dataset.display()
-        );
-    }
+    let (weights, meta) = (
+        args.model.with_extension("safetensors"),
+        args.model.with_extension("json"),
+    );
+    lanekeep_imitation::check_apart(
+        &args.out,
+        &[args.dataset.as_path(), &weights, &meta],
+        "output",
+    )?;
     if args.batch == 0 {
         anyhow::bail!("--batch must be at least 1");
     }

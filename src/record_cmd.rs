@@ -10,7 +10,7 @@ use lanekeep_render::{Image, Renderer, SceneConfig};
 use lanekeep_report::write_atomic;
 
 use crate::DriverKind;
-use crate::output::{ensure_dir, load_sim_config, load_tracks, print_out};
+use crate::output::{load_sim_config, load_tracks, print_out};
 use crate::render_cmd::BackendArg;
 
 /// Arguments of `lanekeep record`.
@@ -53,6 +53,10 @@ pub fn record(args: &RecordArgs) -> Result<()> {
             "record drives with --driver expert only: the expert's commands are the labels"
         );
     }
+    let mut inputs = vec![args.track.as_path()];
+    inputs.extend(args.sim_config.as_deref());
+    inputs.extend(args.camera.as_deref());
+    lanekeep_imitation::check_apart(&args.out, &inputs, "dataset folder")?;
     let tracks = load_tracks(std::slice::from_ref(&args.track))?;
     let nt = &tracks[0];
     let cfg = load_sim_config(args.sim_config.as_deref())?;
@@ -69,7 +73,17 @@ pub fn record(args: &RecordArgs) -> Result<()> {
         height: cam.input_height,
         channels: 3,
     };
-    let _lock = lanekeep_imitation::OutputLock::folder(&args.out, "lanekeep record")?;
+    // Appending to a dataset, wherever it came from, or starting one in a new or empty
+    // folder; never writing into a folder of other files.
+    let _lock = if args.out.join("manifest.json").is_file() {
+        lanekeep_imitation::OutputLock::folder(&args.out, "lanekeep record")?
+    } else {
+        lanekeep_imitation::OutputLock::claim_folder(
+            &args.out,
+            "lanekeep record",
+            "lanekeep record",
+        )?
+    };
     let mut writer = DatasetWriter::create_or_append(&args.out, shape)?;
     let before = writer.len();
     let bar = ProgressBar::new(args.samples).with_style(
@@ -186,8 +200,13 @@ fn export(dir: &Path, out: &Path, every: usize) -> Result<()> {
     if every == 0 {
         anyhow::bail!("--every must be at least 1");
     }
+    lanekeep_imitation::check_apart(out, &[dir], "export folder")?;
     let ds = Dataset::open(dir)?;
-    ensure_dir(out)?;
+    let _lock = lanekeep_imitation::OutputLock::claim_folder(
+        out,
+        "lanekeep dataset export",
+        "lanekeep dataset export",
+    )?;
     let m = ds.manifest();
     let bar = ProgressBar::new(ds.len().div_ceil(every) as u64);
     let mut n = 0;

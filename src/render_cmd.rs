@@ -8,7 +8,7 @@ use lanekeep_render::{Backend, CameraPose, Renderer, SceneConfig, preprocess};
 use lanekeep_report::write_atomic;
 use lanekeep_track::Track;
 
-use crate::output::{ensure_dir, print_out};
+use crate::output::print_out;
 
 /// Which graphics API renders.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -61,6 +61,9 @@ pub struct RenderArgs {
 
 /// `lanekeep render`.
 pub fn run(args: &RenderArgs) -> Result<()> {
+    let mut inputs = vec![args.track.as_path()];
+    inputs.extend(args.camera.as_deref());
+    lanekeep_imitation::check_apart(&args.out, &inputs, "output folder")?;
     let track = Track::load(&args.track)?;
     if !(args.at.is_finite() && (0.0..=track.length()).contains(&args.at)) {
         anyhow::bail!(
@@ -81,7 +84,11 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     let frame = r.render_frame(&pose)?;
     let input = r.render_input(&pose)?;
     let from_frame = preprocess(&frame, &cam);
-    ensure_dir(&args.out)?;
+    let _lock = lanekeep_imitation::OutputLock::claim_folder(
+        &args.out,
+        "lanekeep render",
+        "lanekeep render",
+    )?;
     write_atomic(&args.out.join("frame.png"), &frame.to_png()?)?;
     write_atomic(&args.out.join("input.png"), &input.to_png()?)?;
     write_atomic(

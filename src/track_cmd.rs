@@ -122,6 +122,7 @@ pub fn info(files: &[PathBuf], json: bool) -> Result<()> {
 
 /// `lanekeep track map`.
 pub fn map(file: &Path, out: &Path, width: u32) -> Result<()> {
+    lanekeep_imitation::check_apart(out, &[file], "map")?;
     let t = Track::load(file)?;
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         crate::output::ensure_dir(dir)?;

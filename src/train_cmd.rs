@@ -33,6 +33,10 @@ pub struct TrainArgs {
 
 /// `lanekeep train`.
 pub fn run(args: &TrainArgs) -> Result<()> {
+    let inputs: Vec<&std::path::Path> = args.datasets.iter().map(|d| d.as_path()).collect();
+    for ext in ["safetensors", "json", "train.json", "lock"] {
+        lanekeep_imitation::check_apart(&args.out.with_extension(ext), &inputs, "model")?;
+    }
     if let Some(dir) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
         crate::output::ensure_dir(dir)?;
     }

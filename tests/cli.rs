@@ -1,36 +1,11 @@
 //! End-to-end tests of the `lanekeep` binary.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
+use std::path::Path;
+use std::process::Output;
 
-fn lanekeep(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lanekeep"))
-        .args(args)
-        .current_dir(repo())
-        .output()
-        .expect("run lanekeep")
-}
-
-fn ok(args: &[&str]) -> String {
-    let out = lanekeep(args);
-    assert!(
-        out.status.success(),
-        "lanekeep {args:?} failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("lanekeep-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use common::{lanekeep, ok, spawn, tmp};
 
 fn drive(out: &Path, jobs: &str) -> serde_json::Value {
     let o = out.to_str().unwrap();
@@ -495,7 +470,7 @@ fn train_a_policy_on_a_recorded_dataset() {
         ds.join("p.csv").to_str().unwrap(),
     ]);
     assert!(!inside.status.success());
-    assert!(String::from_utf8_lossy(&inside.stderr).contains("inside the dataset"));
+    assert!(String::from_utf8_lossy(&inside.stderr).contains("lies inside the input"));
     assert!(!ds.join("p.csv").exists());
     // A damaged dataset stops training before anything is written.
     std::fs::write(ds.join("labels.csv"), "index\n").unwrap();
@@ -642,16 +617,6 @@ fn report_of_a_folder_without_results_says_so() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("not an experiment's results.json"));
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-fn spawn(args: &[&str]) -> std::process::Child {
-    Command::new(env!("CARGO_BIN_EXE_lanekeep"))
-        .args(args)
-        .current_dir(repo())
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("run lanekeep")
 }
 
 #[test]

@@ -30,6 +30,28 @@ impl OutputLock {
         Self::at(&dir.join(LOCK_FILE), dir, what)
     }
 
+    /// Locks `dir` as the output folder of `owner` (a command, e.g. `"lanekeep drive"`),
+    /// for `what` (the words the lock file shows). The folder must be absent, empty but
+    /// for the lock file, or last written by `owner` (its lock file says so): a folder
+    /// holding anything else is refused before anything is written there, so a command
+    /// never overwrites files it did not create.
+    pub fn claim_folder(dir: &Path, owner: &str, what: &str) -> Result<Self> {
+        if !crate::paths::is_empty_folder(dir)? {
+            let last = std::fs::read_to_string(dir.join(LOCK_FILE)).unwrap_or_default();
+            if !last.contains(&format!("({owner}")) {
+                return Err(ImitationError::Config(format!(
+                    "{}: holds files that `{owner}` did not write{}; choose a new or empty folder (nothing was written)",
+                    dir.display(),
+                    match last.trim() {
+                        "" => String::new(),
+                        holder => format!(" (last written by {holder})"),
+                    }
+                )));
+            }
+        }
+        Self::folder(dir, what)
+    }
+
     /// Locks the output `path` (a file, or files sharing its stem) through `path.lock`
     /// beside it.
     pub fn beside(path: &Path, what: &str) -> Result<Self> {
@@ -127,6 +149,32 @@ mod tests {
         assert_eq!(m.path(), dir.join("model.lock"));
         assert!(OutputLock::beside(&model, "train").is_err());
         drop((again, m));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_folder_is_claimed_only_when_new_empty_or_the_same_commands() {
+        let dir = std::env::temp_dir().join(format!("lanekeep-claim-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        drop(OutputLock::claim_folder(&dir, "lanekeep drive", "lanekeep drive").unwrap());
+        std::fs::write(dir.join("runs.json"), "[]").unwrap();
+        // The same command again: its own files.
+        drop(OutputLock::claim_folder(&dir, "lanekeep drive", "lanekeep drive").unwrap());
+        // Another command: refused, naming who wrote it.
+        let e = OutputLock::claim_folder(&dir, "lanekeep render", "lanekeep render")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("lanekeep drive") && e.contains("did not write"),
+            "{e}"
+        );
+        // A folder of someone else's files, with no lock: refused, and left untouched.
+        let foreign = dir.join("foreign");
+        std::fs::create_dir_all(&foreign).unwrap();
+        std::fs::write(foreign.join("labels.csv"), "mine").unwrap();
+        assert!(OutputLock::claim_folder(&foreign, "lanekeep drive", "lanekeep drive").is_err());
+        assert!(!foreign.join(LOCK_FILE).exists());
+        assert_eq!(std::fs::read(foreign.join("labels.csv")).unwrap(), b"mine");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -57,7 +57,8 @@ fn cannot_read(path: &Path, e: std::io::Error) -> ReportError {
 /// Loads `DIR/results.json`.
 pub fn load_results(dir: &Path) -> Result<Results> {
     let path = dir.join("results.json");
-    let text = std::fs::read_to_string(&path).map_err(|e| cannot_read(&path, e))?;
+    let text = lanekeep_track::read_capped(&path, lanekeep_imitation::MAX_STATE_BYTES)
+        .map_err(|e| cannot_read(&path, e))?;
     serde_json::from_str(&text).map_err(|e| ReportError::Input {
         path,
         reason: format!("not an experiment's results.json: {e}"),
@@ -145,7 +146,8 @@ pub fn figure_panels(r: &Results) -> (Panel, Vec<Panel>) {
 }
 
 fn read_xy(path: &Path) -> Result<Vec<(f64, f64)>> {
-    let text = std::fs::read_to_string(path).map_err(|e| cannot_read(path, e))?;
+    let text = lanekeep_track::read_capped(path, lanekeep_imitation::MAX_STATE_BYTES)
+        .map_err(|e| cannot_read(path, e))?;
     let mut pts = Vec::new();
     for (k, line) in text.lines().enumerate().skip(1) {
         let mut f = line.split(',');

@@ -82,6 +82,9 @@ impl View {
     }
 }
 
+/// Largest map side, pixels.
+pub const MAX_SIDE_PX: u32 = 8192;
+
 fn layout(track: &Track, width: u32, legend_rows: usize) -> (View, u32) {
     let (bx0, by0, bx1, by1) = track.bounds();
     let margin = 30.0 + track.road().road_width_m;
@@ -89,7 +92,10 @@ fn layout(track: &Track, width: u32, legend_rows: usize) -> (View, u32) {
     let pad = 10.0;
     // Header: title line, then one legend row per path.
     let top = 44.0 + 20.0 * legend_rows as f64;
-    let scale = (f64::from(width) - 2.0 * pad) / (x1 - x0);
+    // A route that runs far north and little east would otherwise ask for an image
+    // taller than memory: the scale also fits the height into MAX_SIDE_PX.
+    let scale = ((f64::from(width) - 2.0 * pad) / (x1 - x0))
+        .min((f64::from(MAX_SIDE_PX) - top - pad) / (y1 - y0));
     let height = ((y1 - y0) * scale + top + pad).ceil() as u32;
     (
         View {
@@ -105,6 +111,15 @@ fn layout(track: &Track, width: u32, legend_rows: usize) -> (View, u32) {
 
 /// Draws `track` with `paths` and writes it to `out` (`.png` or `.svg`), atomically.
 pub fn write_map(track: &Track, paths: &[MapPath], opts: &MapOptions, out: &Path) -> Result<()> {
+    if opts.width_px > MAX_SIDE_PX {
+        return Err(crate::error::ReportError::Draw {
+            path: out.to_path_buf(),
+            message: format!(
+                "width {} px is above the limit of {MAX_SIDE_PX}",
+                opts.width_px
+            ),
+        });
+    }
     ensure_font();
     let (view, height) = layout(track, opts.width_px.max(200), paths.len());
     let size = (opts.width_px.max(200), height);

@@ -463,12 +463,71 @@ impl ExperimentConfig {
         Ok(cfg)
     }
 
+    /// Upper limits on every count and size, so that a finite but absurd value (a billion
+    /// samples, a 10^6-example batch) is refused at load with the field and the limit named,
+    /// not met as an out-of-memory abort hours later. Frames are held in memory (~40 KB
+    /// each): the sample limits keep one aggregate under ~8 GB.
+    fn check_limits(&self) -> std::result::Result<(), String> {
+        let c = &self.collection;
+        let counts: [(&str, u64, u64); 14] = [
+            ("name (characters)", self.name.chars().count() as u64, 200),
+            ("iterations", u64::from(self.iterations), 100),
+            ("tracks.train", self.tracks.train.len() as u64, 16),
+            (
+                "evaluation.extra_tracks",
+                self.evaluation.extra_tracks.len() as u64,
+                16,
+            ),
+            ("base.samples", self.base.samples, 100_000),
+            ("base.epochs", self.base.epochs.unwrap_or(1) as u64, 10_000),
+            ("collection.budget", c.budget, 100_000),
+            ("collection.max_runs", u64::from(c.max_runs), 1_000),
+            ("collection.stretches", c.stretches as u64, 1_000),
+            (
+                "collection.perturb_length",
+                u64::from(c.perturb_length),
+                1_000,
+            ),
+            ("evaluation.runs", u64::from(self.evaluation.runs), 100),
+            ("aggregate.epochs", self.aggregate.epochs as u64, 10_000),
+            (
+                "ewc.fisher_samples",
+                self.ewc.fisher_samples as u64,
+                100_000,
+            ),
+            (
+                "rehearsal.capacity",
+                self.rehearsal.capacity as u64,
+                100_000,
+            ),
+        ];
+        for (field, v, max) in counts {
+            if v > max {
+                return Err(format!("{field}: {v} is above the limit of {max}"));
+            }
+        }
+        let reals: [(&str, f64, f64); 5] = [
+            ("collection.lead_m", c.lead_m, 10_000.0),
+            ("collection.after_m", c.after_m, 10_000.0),
+            ("collection.perturb_amplitude", c.perturb_amplitude, 2.0),
+            (
+                "collection.classifier_threshold",
+                c.classifier_threshold.abs(),
+                1e6,
+            ),
+            ("ewc.lambda", self.ewc.lambda, 1e12),
+        ];
+        for (field, v, max) in reals {
+            if v > max {
+                return Err(format!("{field}: {v} is above the limit of {max}"));
+            }
+        }
+        Ok(())
+    }
+
     /// Loads a config file; track paths are relative to its folder.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| ImitationError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text = crate::fsutil::read_text(path, crate::fsutil::MAX_CONFIG_BYTES)?;
         let dir = path.parent().unwrap_or(Path::new("."));
         Self::from_toml_str(&text, path, dir)
     }
@@ -490,6 +549,7 @@ impl ExperimentConfig {
         if self.iterations == 0 {
             return Err("iterations must be at least 1".into());
         }
+        self.check_limits()?;
         if self.algorithms.is_empty() {
             return Err("algorithms must name at least one algorithm".into());
         }

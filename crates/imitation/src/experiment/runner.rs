@@ -225,7 +225,7 @@ pub(super) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ImitationError +
 }
 
 pub(super) fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
-    let text = std::fs::read_to_string(path).map_err(io(path))?;
+    let text = crate::fsutil::read_text(path, crate::fsutil::MAX_STATE_BYTES)?;
     serde_json::from_str(&text).map_err(|e| ImitationError::Dataset {
         path: path.to_path_buf(),
         reason: format!("corrupt experiment state: {e}"),
@@ -490,6 +490,11 @@ pub fn run_experiment(
     opts: &RunOptions<'_>,
 ) -> Result<Results> {
     cfg.validate().map_err(ImitationError::Config)?;
+    if mode == Mode::Fresh {
+        let tracks = cfg.track_paths();
+        let inputs: Vec<&Path> = tracks.iter().map(|p| p.as_path()).collect();
+        crate::paths::check_apart(dir, &inputs, "experiment folder")?;
+    }
     // One writer per folder, from before anything in it is read or removed to the end.
     let _lock = OutputLock::folder(
         dir,

@@ -67,10 +67,7 @@ impl Split {
 
     /// Reads `path` and checks that it splits a dataset of `len` examples.
     pub fn load(path: &Path, len: usize) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| ImitationError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text = crate::fsutil::read_text(path, crate::fsutil::MAX_STATE_BYTES)?;
         let bad = |reason: String| ImitationError::Dataset {
             path: path.to_path_buf(),
             reason,
