@@ -358,3 +358,21 @@ proptest::proptest! {
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
+
+#[test]
+fn the_fuzzers_manifest_seed_is_a_valid_dataset() {
+    // fuzz/seeds/manifest/small: manifest.json, one 0xff byte, labels.csv, beside the
+    // 2-frame chunk the fuzz target writes. Regenerate it if the format changes.
+    let seed = std::fs::read(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/seeds/manifest/small"),
+    )
+    .unwrap();
+    let cut = seed.iter().position(|&b| b == 0xff).unwrap();
+    let dir = tmp("fuzz-seed");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("manifest.json"), &seed[..cut]).unwrap();
+    std::fs::write(dir.join("labels.csv"), &seed[cut + 1..]).unwrap();
+    std::fs::write(dir.join("frames-00000.bin"), [7u8; 2 * 8 * 4 * 3]).unwrap();
+    assert_eq!(Dataset::open(&dir).unwrap().len(), 2);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -650,3 +650,23 @@ proptest::proptest! {
         }
     }
 }
+
+#[test]
+fn the_fuzzers_checkpoint_seed_is_a_valid_checkpoint() {
+    // fuzz/seeds/checkpoint/tiny: JSON, one 0xff byte, safetensors. If the format changes,
+    // regenerate it, or the fuzzer starts from inputs that never get past the first check.
+    let seed = std::fs::read(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/seeds/checkpoint/tiny"),
+    )
+    .unwrap();
+    let cut = seed.iter().position(|&b| b == 0xff).unwrap();
+    let ck = lanekeep_policy::checkpoint_from_bytes(
+        std::str::from_utf8(&seed[..cut]).unwrap(),
+        &seed[cut + 1..],
+        Path::new("tiny.json"),
+        Path::new("tiny.safetensors"),
+        &Device::Cpu,
+    )
+    .unwrap();
+    assert_eq!(ck.net.architecture().parameter_count(), 4515);
+}

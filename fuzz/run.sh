@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# Runs every cargo-fuzz target for SECONDS each (default 30): the track, config, dataset
+# manifest and checkpoint parsers. A panic, an abort, a leak of the RSS limit or a single
+# allocation above the malloc limit is a failure; libFuzzer leaves the input that caused
+# it in fuzz/artifacts/TARGET/ and this script exits non-zero.
+#
+#   fuzz/run.sh            # 30 s per target (what CI runs)
+#   fuzz/run.sh 600        # longer, when hunting
+#
+# Seeds are in fuzz/seeds/TARGET/ (committed); what a run learns goes to a scratch corpus
+# under target/, never into the repository.
+set -euo pipefail
+cd "$(dirname "$0")"
+secs=${1:-30}
+# cargo-fuzz passes flags that only nightly compilers take unasked; the one toolchain here
+# is stable, which takes them with this.
+export RUSTC_BOOTSTRAP=1
+if ! command -v cargo-fuzz >/dev/null; then
+  cargo install cargo-fuzz --locked --version 0.13.2
+fi
+targets=(track config manifest checkpoint)
+echo "== cargo fuzz build (${targets[*]})"
+cargo fuzz build --sanitizer none --release
+scratch=target/corpus
+status=0
+for t in "${targets[@]}"; do
+  mkdir -p "$scratch/$t"
+  echo "== fuzz $t for ${secs} s"
+  log="$scratch/$t.log"
+  if ! cargo fuzz run --sanitizer none --release "$t" "$scratch/$t" "seeds/$t" -- \
+      -max_total_time="$secs" -rss_limit_mb=2048 -malloc_limit_mb=1024 -max_len=65536 \
+      -timeout=10 -print_final_stats=1 >"$log" 2>&1; then
+    tail -40 "$log" >&2
+    echo "fuzz target $t failed; the input is in fuzz/artifacts/$t/" >&2
+    status=1
+  else
+    grep -E "^stat::(number_of_executed_units|peak_rss_mb)|^#[0-9]+ +DONE" "$log" || true
+  fi
+done
+exit "$status"
