@@ -7,8 +7,9 @@
 #   fuzz/run.sh            # 30 s per target (what CI runs)
 #   fuzz/run.sh 600        # longer, when hunting
 #
-# Seeds are in fuzz/seeds/TARGET/ (committed); what a run learns goes to a scratch corpus
-# under target/, never into the repository.
+# Seeds: the repository's own tracks and presets, and fuzz/seeds/TARGET/ for the binary
+# formats; what a run learns goes to a scratch corpus under fuzz/target/, never into the
+# repository.
 set -euo pipefail
 cd "$(dirname "$0")"
 secs=${1:-30}
@@ -19,6 +20,12 @@ if ! command -v cargo-fuzz >/dev/null; then
   cargo install cargo-fuzz --locked --version 0.13.2
 fi
 targets=(track config manifest checkpoint)
+declare -A seeds=(
+  [track]="../tracks ../tracks/extrapolation ../tests/fixtures"
+  [config]="../assets/experiments"
+  [manifest]="seeds/manifest"
+  [checkpoint]="seeds/checkpoint"
+)
 echo "== cargo fuzz build (${targets[*]})"
 cargo fuzz build --sanitizer none --release
 scratch=target/corpus
@@ -27,7 +34,7 @@ for t in "${targets[@]}"; do
   mkdir -p "$scratch/$t"
   echo "== fuzz $t for ${secs} s"
   log="$scratch/$t.log"
-  if ! cargo fuzz run --sanitizer none --release "$t" "$scratch/$t" "seeds/$t" -- \
+  if ! cargo fuzz run --sanitizer none --release "$t" "$scratch/$t" ${seeds[$t]} -- \
       -max_total_time="$secs" -rss_limit_mb=2048 -malloc_limit_mb=1024 -max_len=65536 \
       -timeout=10 -print_final_stats=1 >"$log" 2>&1; then
     tail -40 "$log" >&2
