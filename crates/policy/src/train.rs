@@ -54,8 +54,17 @@ impl TrainConfig {
         if self.epochs == 0 {
             return bad("epochs must be at least 1 (zero epochs would train nothing)".into());
         }
-        if self.batch_size == 0 {
-            return bad("batch_size must be at least 1".into());
+        if self.epochs > 10_000 {
+            return bad(format!(
+                "epochs: {} is above the limit of 10000",
+                self.epochs
+            ));
+        }
+        if !(1..=4096).contains(&self.batch_size) {
+            return bad(format!(
+                "batch_size: {} is outside the limits 1..=4096",
+                self.batch_size
+            ));
         }
         if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
             return bad(format!(

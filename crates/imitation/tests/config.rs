@@ -1,0 +1,108 @@
+//! Experiment configs at load: every count and size has a limit named in its error, and
+//! no value at all makes loading panic.
+
+use std::path::Path;
+
+use lanekeep_imitation::experiment::ExperimentConfig;
+use proptest::strategy::Strategy;
+
+fn tiny_text() -> String {
+    std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/experiments/tiny.toml"),
+    )
+    .unwrap()
+}
+
+fn load(text: &str) -> Result<ExperimentConfig, String> {
+    ExperimentConfig::from_toml_str(text, Path::new("mem/exp.toml"), Path::new("/nowhere"))
+        .map_err(|e| e.to_string())
+}
+
+/// `tiny.toml` with `key = value` set in `[table]` (added as the table's first key).
+fn with(table: &str, key: &str, value: &str) -> String {
+    let text = tiny_text();
+    let head = format!("[{table}]\n");
+    let cleaned: String = {
+        // Drop the key if the table already sets it, so the result has no duplicate.
+        let mut out = String::new();
+        let mut inside = table.is_empty();
+        for line in text.lines() {
+            if line.starts_with('[') {
+                inside = line == head.trim_end();
+            }
+            if inside && line.split('=').next().map(str::trim) == Some(key) {
+                continue;
+            }
+            out.push_str(line);
+            out.push('\n');
+        }
+        out
+    };
+    if cleaned.contains(&head) {
+        cleaned.replacen(&head, &format!("{head}{key} = {value}\n"), 1)
+    } else if table.is_empty() {
+        format!("{key} = {value}\n{cleaned}")
+    } else {
+        format!("{cleaned}\n{head}{key} = {value}\n")
+    }
+}
+
+#[test]
+fn absurd_counts_are_refused_with_the_field_and_the_limit() {
+    load(&tiny_text()).unwrap();
+    for (table, key, value, field) in [
+        ("", "iterations", "1000000", "iterations"),
+        ("base", "samples", "1000000000", "base.samples"),
+        ("collection", "budget", "1000000000000", "collection.budget"),
+        ("evaluation", "runs", "100000", "evaluation.runs"),
+        ("aggregate", "epochs", "100000000", "aggregate.epochs"),
+        ("rehearsal", "capacity", "1000000000", "rehearsal.capacity"),
+        ("ewc", "lambda", "1e300", "ewc.lambda"),
+        ("train", "batch_size", "100000000", "batch_size"),
+    ] {
+        let e = load(&with(table, key, value)).unwrap_err();
+        assert!(
+            e.contains("mem/exp.toml") && e.contains(field) && e.contains("limit"),
+            "{field}: {e}"
+        );
+    }
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(128))]
+
+    /// Any value, of any type, for any of the numeric fields: a config or an error
+    /// naming the file; never a panic.
+    #[test]
+    fn any_value_for_any_field_loads_or_fails_cleanly(
+        field in 0usize..14,
+        value in proptest::prop_oneof![
+            proptest::prelude::any::<i64>().prop_map(|v| v.to_string()),
+            proptest::prelude::any::<f64>().prop_map(|v| format!("{v:?}")),
+            proptest::prelude::Just("\"text\"".to_string()),
+            proptest::prelude::Just("[]".to_string()),
+            proptest::prelude::Just("nan".to_string()),
+            proptest::prelude::Just("-inf".to_string()),
+        ],
+    ) {
+        let (table, key) = [
+            ("", "iterations"),
+            ("", "seed"),
+            ("base", "samples"),
+            ("base", "track"),
+            ("base", "epochs"),
+            ("collection", "budget"),
+            ("collection", "max_runs"),
+            ("collection", "lead_m"),
+            ("collection", "perturb_rate"),
+            ("evaluation", "runs"),
+            ("aggregate", "epochs"),
+            ("ewc", "fisher_samples"),
+            ("rehearsal", "capacity"),
+            ("train", "learning_rate"),
+        ][field];
+        if let Err(e) = load(&with(table, key, &value)) {
+            proptest::prop_assert!(e.contains("mem/exp.toml"), "{}", e);
+        }
+    }
+}
