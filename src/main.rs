@@ -117,7 +117,10 @@ enum BenchCommand {
 /// Mesa's Vulkan device-select layer prints `XDG_RUNTIME_DIR is invalid` on headless
 /// machines whenever adapters are enumerated; `NODEVICE_SELECT=1` turns the layer off
 /// (wgpu still sees every adapter). A user's own setting wins.
-#[allow(unsafe_code)]
+#[expect(
+    unsafe_code,
+    reason = "set_var is unsafe since the 2024 edition; called before any thread exists"
+)]
 fn quiet_mesa_device_select() {
     if std::env::var_os("NODEVICE_SELECT").is_none() {
         // SAFETY: called first thing in `main`, before any other thread exists, so no
@@ -130,7 +133,10 @@ fn quiet_mesa_device_select() {
 /// Where runs already go in parallel, one per core, those threads only compete with them:
 /// an evaluation round measured 158x real time with `LP_NUM_THREADS=0` (rasterize in the
 /// calling thread) against 145x without (`lanekeep bench loop`). A user's setting wins.
-#[allow(unsafe_code)]
+#[expect(
+    unsafe_code,
+    reason = "set_var is unsafe since the 2024 edition; called before any thread exists"
+)]
 fn rasterize_in_the_calling_thread() {
     if std::env::var_os("LP_NUM_THREADS").is_none() {
         // SAFETY: called from `main` right after parsing the arguments, before any other

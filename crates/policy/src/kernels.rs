@@ -62,7 +62,11 @@ impl ConvShape {
 }
 
 /// `dst[m x n] (+)= lhs[m x k] * rhs[k x n]` with explicit row and column strides.
-#[allow(unsafe_code, clippy::too_many_arguments)]
+#[expect(
+    unsafe_code,
+    clippy::too_many_arguments,
+    reason = "the gemm crate's entry point is unsafe and takes every stride"
+)]
 fn gemm(
     (m, n, k): (usize, usize, usize),
     dst: &mut [f32],
