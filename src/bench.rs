@@ -6,7 +6,8 @@ use std::time::Instant;
 
 use anyhow::Result;
 use clap::Args;
-use lanekeep_sim::{CarWorld, Pose2, PurePursuit, SimConfig, run_episode, seed};
+use lanekeep_seed as seed;
+use lanekeep_sim::{CarWorld, Pose2, PurePursuit, SimConfig, run_episode};
 use serde::Serialize;
 
 use crate::output::load_tracks;
@@ -92,7 +93,7 @@ pub fn sim(args: &SimBenchArgs) -> Result<()> {
                 &nt.track,
                 &cfg,
                 &mut expert,
-                seed::run_seed(20180423, &nt.stem, 1),
+                seed::run_seed(seed::THESIS_SEED, &nt.stem, 1),
             )?;
             walls.push(t0.elapsed().as_secs_f64());
             simulated = rec.duration_s;
@@ -469,7 +470,7 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
             .par_iter()
             .map(|&(t, r)| {
                 let nt = &tracks[t];
-                let s = seed::run_seed(20180423, &nt.stem, r);
+                let s = seed::run_seed(seed::THESIS_SEED, &nt.stem, r);
                 let mut expert = PurePursuit::default();
                 let mut decisions = 0u64;
                 let rec = with_renderer(&nt.track, &cam, backend, |renderer| {

@@ -13,7 +13,8 @@ use lanekeep_imitation::{
 use lanekeep_policy::{PilotNet, load_checkpoint};
 use lanekeep_render::{CameraConfig, Renderer, SceneConfig};
 use lanekeep_report::{MapOptions, MapPath, write_atomic, write_map};
-use lanekeep_sim::{Driver, EndReason, PurePursuit, RunRecord, SimConfig, run_episode, seed};
+use lanekeep_seed as seed;
+use lanekeep_sim::{Driver, EndReason, PurePursuit, RunRecord, SimConfig, run_episode};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -33,7 +34,7 @@ pub struct DriveArgs {
     #[arg(long, default_value_t = 3)]
     pub runs: u32,
     /// Experiment seed; each run's seed derives from it, the track's name and the run number.
-    #[arg(long, default_value_t = 20180423)]
+    #[arg(long, default_value_t = lanekeep_seed::THESIS_SEED)]
     pub seed: u64,
     /// Output folder (created if missing; files in it are replaced atomically).
     #[arg(long, short)]
@@ -168,12 +169,9 @@ pub fn run(args: &DriveArgs) -> Result<()> {
     let tracks = load_tracks(&args.tracks)?;
     let cfg = load_sim_config(args.sim_config.as_deref())?;
     let cam = crate::output::load_camera_config(args.camera.as_deref())?;
-    if net.is_some() && (cam.input_width, cam.input_height) != (200, 66) {
-        anyhow::bail!(
-            "the policy takes 200x66 inputs; the camera config gives {}x{}",
-            cam.input_width,
-            cam.input_height
-        );
+    if net.is_some() {
+        lanekeep_policy::check_input_size(cam.input_width, cam.input_height)
+            .map_err(|e| anyhow::anyhow!("camera.input_width, input_height: {e}"))?;
     }
     let _lock = lanekeep_imitation::OutputLock::claim_folder(
         &args.out,

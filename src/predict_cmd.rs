@@ -48,15 +48,8 @@ pub fn run(args: &PredictArgs) -> Result<()> {
     let ck = load_checkpoint(&args.model, &candle_core::Device::Cpu)?;
     let ds = Dataset::open(&args.dataset)?;
     let m = ds.manifest();
-    if (m.frame.width, m.frame.height, m.frame.channels) != (200, 66, 3) {
-        anyhow::bail!(
-            "{}: frames are {}x{}x{}, the model takes 200x66x3",
-            args.dataset.display(),
-            m.frame.width,
-            m.frame.height,
-            m.frame.channels
-        );
-    }
+    lanekeep_policy::check_input_size(m.frame.width, m.frame.height)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", args.dataset.display()))?;
     let frames = ds.all_frames()?;
     let mut text = String::from(
         "index,label,prediction,iteration,track,run,decision,s_m,lateral_m,heading_error_rad,driver,safe\n",

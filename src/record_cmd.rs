@@ -26,7 +26,7 @@ pub struct RecordArgs {
     #[arg(long, default_value_t = 901)]
     pub samples: u64,
     /// Experiment seed; run k uses a seed derived from it, the track and k.
-    #[arg(long, default_value_t = 20180423)]
+    #[arg(long, default_value_t = lanekeep_seed::THESIS_SEED)]
     pub seed: u64,
     /// Iteration number written into each sample's provenance.
     #[arg(long, default_value_t = 0)]

@@ -20,7 +20,7 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 28)]
     pub epochs: usize,
     /// Seed of the initial weights, the validation split, shuffling and dropout.
-    #[arg(long, default_value_t = 20180423)]
+    #[arg(long, default_value_t = lanekeep_seed::THESIS_SEED)]
     pub seed: u64,
     /// Fraction held out for validation MSE.
     #[arg(long, default_value_t = 0.1)]
@@ -47,14 +47,8 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     for d in &args.datasets {
         let ds = Dataset::open(d)?;
         let m = ds.manifest();
-        if (m.frame.width, m.frame.height) != (200, 66) {
-            anyhow::bail!(
-                "{}: frames are {}x{}, the model takes 200x66",
-                d.display(),
-                m.frame.width,
-                m.frame.height
-            );
-        }
+        lanekeep_policy::check_input_size(m.frame.width, m.frame.height)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", d.display()))?;
         frames.extend_from_slice(&ds.all_frames()?);
         labels.extend(ds.samples().iter().map(|s| s.steering as f32));
         sources.push(serde_json::json!({"dir": d.display().to_string(), "samples": ds.len()}));

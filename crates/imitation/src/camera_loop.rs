@@ -43,12 +43,11 @@ pub fn drive_with_camera_from(
     loop {
         let pose = camera_pose(&cam, &sim.observe(None).body);
         let input = renderer.render_input(&pose)?;
-        let frame = CameraFrame {
+        let obs = sim.observe(Some(CameraFrame {
             width: input.width,
             height: input.height,
-            rgb: input.rgb.clone(),
-        };
-        let obs = sim.observe(Some(&frame));
+            rgb: &input.rgb,
+        }));
         match decide(&obs, &input)? {
             // A broken driver (a NaN model, a failed inference) fails the run: it is
             // never scored as one that steered straight.

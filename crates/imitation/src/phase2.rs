@@ -176,7 +176,8 @@ mod tests {
 
     #[test]
     fn perturbations_are_seeded_pulses() {
-        use lanekeep_sim::{Constant, PurePursuit, SimConfig, run_episode, seed};
+        use lanekeep_seed as seed;
+        use lanekeep_sim::{Constant, PurePursuit, SimConfig, run_episode};
         let t = Track::load(
             Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/short_straight.toml"),
         )

@@ -2,7 +2,8 @@
 //! becomes a (frame, steering label, provenance) sample.
 
 use lanekeep_render::Renderer;
-use lanekeep_sim::{Driver, PurePursuit, SimConfig, seed};
+use lanekeep_seed as seed;
+use lanekeep_sim::{Driver, PurePursuit, SimConfig};
 use lanekeep_track::Track;
 
 use crate::camera_loop::drive_with_camera;

@@ -35,7 +35,7 @@ impl Driver for PolicyDriver<'_> {
             tracing::error!("policy driver without a camera frame");
             return f64::NAN;
         };
-        match self.net.predict(&frame.rgb) {
+        match self.net.predict(frame.rgb) {
             Ok(v) => f64::from(v[0]),
             Err(e) => {
                 tracing::error!(error = %e, "policy inference failed");

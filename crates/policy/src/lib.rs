@@ -27,6 +27,9 @@ pub use ewc::{
     Anchor, DEFAULT_FISHER_SAMPLES, DEFAULT_LAMBDA, Ewc, EwcMode, FisherKind, ParamMap,
     diagonal_fisher,
 };
-pub use model::{Architecture, Dropout, FRAME_BYTES, PilotNet, images_to_tensor};
+pub use model::{
+    Architecture, Dropout, FRAME_BYTES, INPUT_H, INPUT_W, PilotNet, check_input_size,
+    images_to_tensor,
+};
 pub use rehearsal::{DEFAULT_CAPACITY, Fifo, Reservoir};
 pub use train::{Examples, TrainConfig, TrainReport, evaluate_mse, train, train_split};

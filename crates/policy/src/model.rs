@@ -40,6 +40,18 @@ pub const INPUT_C: usize = 3;
 /// Bytes of one input frame.
 pub const FRAME_BYTES: usize = INPUT_H * INPUT_W * INPUT_C;
 
+/// The one check that frames of `width` x `height` RGB pixels fit the network (what
+/// config loading, datasets and checkpoints call, instead of comparing with 200x66 each).
+pub fn check_input_size(width: u32, height: u32) -> std::result::Result<(), String> {
+    if (width as usize, height as usize) == (INPUT_W, INPUT_H) {
+        Ok(())
+    } else {
+        Err(format!(
+            "frames of {width}x{height} pixels do not fit the policy, which takes {INPUT_W}x{INPUT_H}"
+        ))
+    }
+}
+
 /// One convolution layer: filters, square kernel, stride.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ConvSpec {

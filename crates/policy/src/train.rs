@@ -3,9 +3,7 @@
 
 use candle_core::Tensor;
 use candle_nn::optim::{AdamW, Optimizer, ParamsAdamW};
-use rand::SeedableRng;
 use rand::seq::SliceRandom;
-use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{PolicyError, Result};
@@ -42,7 +40,7 @@ impl Default for TrainConfig {
             l2: 1e-4,
             keep_prob: 0.8,
             validation_fraction: 0.1,
-            seed: 20180423,
+            seed: lanekeep_seed::THESIS_SEED,
         }
     }
 }
@@ -191,7 +189,7 @@ pub fn train(
 ) -> Result<TrainReport> {
     cfg.validate()?;
     data.check()?;
-    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let mut rng = lanekeep_seed::stream(cfg.seed, "train/split");
     let mut order: Vec<usize> = (0..data.len()).collect();
     order.shuffle(&mut rng);
     let n_val = (data.len() as f64 * cfg.validation_fraction).round() as usize;
@@ -239,8 +237,8 @@ pub fn train_split(
     let n_val = val.len();
     let train_idx: Vec<usize> = (0..data.len()).collect();
     let mut train_idx = train_idx;
-    let mut shuffle_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5348_5546);
-    let mut dropout_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x4452_4F50);
+    let mut shuffle_rng = lanekeep_seed::stream(cfg.seed, "train/shuffle");
+    let mut dropout_rng = lanekeep_seed::stream(cfg.seed, "train/dropout");
     let mut opt = AdamW::new(
         net.vars(),
         ParamsAdamW {

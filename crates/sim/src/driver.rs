@@ -6,15 +6,17 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::vehicle::{BodyPose, Pose2};
 
-/// A camera image handed to a driver: tightly packed RGB rows, top row first.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct CameraFrame {
+/// A camera image handed to a driver, borrowed from whoever rendered it (the render
+/// crate's `Image` in the closed loop): tightly packed RGB rows, top row first. A view,
+/// so that no decision copies its frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CameraFrame<'a> {
     /// Width in pixels.
     pub width: u32,
     /// Height in pixels.
     pub height: u32,
     /// `width * height * 3` bytes.
-    pub rgb: Vec<u8>,
+    pub rgb: &'a [u8],
 }
 
 /// What a driver sees at a decision.
@@ -46,7 +48,7 @@ pub struct Observation<'a> {
     /// The route.
     pub track: &'a Track,
     /// The camera frame, when a renderer is attached.
-    pub camera: Option<&'a CameraFrame>,
+    pub camera: Option<CameraFrame<'a>>,
 }
 
 /// Anything that turns an observation into a steering command.

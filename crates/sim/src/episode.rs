@@ -9,8 +9,8 @@ use serde::{Deserialize, Serialize};
 use crate::config::SimConfig;
 use crate::driver::{CameraFrame, Driver, Observation};
 use crate::error::Result;
-use crate::seed;
 use crate::vehicle::{CarWorld, Pose2};
+use lanekeep_seed as seed;
 
 /// Why an episode ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -197,7 +197,7 @@ impl<'t> Simulation<'t> {
     }
 
     /// The observation for the next decision (`camera` is attached by the caller).
-    pub fn observe<'a>(&'a self, camera: Option<&'a CameraFrame>) -> Observation<'a> {
+    pub fn observe<'a>(&'a self, camera: Option<CameraFrame<'a>>) -> Observation<'a> {
         let v = &self.cfg.vehicle;
         Observation {
             time_s: self.time_s,

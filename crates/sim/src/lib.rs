@@ -11,19 +11,20 @@
 //! when the car's centre reaches the target ([`EndReason::Finished`]), passes a road edge
 //! ([`EndReason::OffRoad`]), crosses the centre line ([`EndReason::OppositeLane`]) or runs
 //! out of time. The same seed reproduces a run bit for bit; every random stream is derived
-//! from it by name ([`seed`]).
+//! from it by name ([`lanekeep_seed`]).
 //!
 //! Drivers implement [`Driver`]; the scripted expert is [`PurePursuit`].
 //!
 //! ```
 //! use std::path::Path;
-//! use lanekeep_sim::{PurePursuit, SimConfig, run_episode, seed};
+//! use lanekeep_seed as seed;
+//! use lanekeep_sim::{PurePursuit, SimConfig, run_episode};
 //! use lanekeep_track::{Limits, Track};
 //!
 //! let text = "[[element]]\ntype = \"straight\"\nlength_m = 60.0\n";
 //! let track = Track::from_toml_str(text, Path::new("straight.toml"), &Limits::default()).unwrap();
 //! let run = run_episode(&track, &SimConfig::default(), &mut PurePursuit::default(),
-//!                       seed::run_seed(20180423, "straight", 1)).unwrap();
+//!                       seed::run_seed(seed::THESIS_SEED, "straight", 1)).unwrap();
 //! assert!(run.finished);
 //! assert!(run.max_abs_lateral_m < 0.5);
 //! ```
@@ -33,7 +34,6 @@ pub mod driver;
 pub mod episode;
 pub mod error;
 pub mod expert;
-pub mod seed;
 pub mod vehicle;
 
 pub use config::{NoiseConfig, SimConfig, VehicleConfig};

@@ -2,9 +2,10 @@
 
 use std::path::{Path, PathBuf};
 
+use lanekeep_seed as seed;
 use lanekeep_sim::{
     CarWorld, Constant, Driver, EndReason, Mixture, NoiseConfig, Observation, Pose2, PurePursuit,
-    RunRecord, SimConfig, run_episode, seed,
+    RunRecord, SimConfig, run_episode,
 };
 use lanekeep_track::Track;
 
@@ -244,7 +245,7 @@ fn expert_finishes_the_fixtures_close_to_the_lane_centre() {
     for name in ["short_curves", "short_straight"] {
         let t = fixture(name);
         for run in 1..=3 {
-            let r = expert_run(&t, &cfg, seed::run_seed(20180423, name, run));
+            let r = expert_run(&t, &cfg, seed::run_seed(seed::THESIS_SEED, name, run));
             assert!(r.finished, "{name} run {run}: {:?} at {}", r.end, r.end_s);
             assert!(
                 r.max_abs_lateral_m < 0.5,
@@ -263,7 +264,7 @@ fn expert_finishes_the_thesis_tracks_in_every_run() {
     for name in ["train1", "train2", "test"] {
         let t = Track::load(repo().join(format!("tracks/{name}.toml"))).unwrap();
         for run in 1..=3 {
-            let r = expert_run(&t, &cfg, seed::run_seed(20180423, name, run));
+            let r = expert_run(&t, &cfg, seed::run_seed(seed::THESIS_SEED, name, run));
             assert!(
                 r.finished,
                 "{name} run {run}: {:?} at s = {}",

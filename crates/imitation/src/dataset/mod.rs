@@ -106,8 +106,8 @@ pub struct FrameShape {
 impl FrameShape {
     /// The policy's 200x66 RGB input.
     pub const MODEL_INPUT: FrameShape = FrameShape {
-        width: 200,
-        height: 66,
+        width: lanekeep_policy::INPUT_W as u32,
+        height: lanekeep_policy::INPUT_H as u32,
         channels: 3,
     };
 

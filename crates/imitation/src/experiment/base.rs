@@ -7,7 +7,7 @@ use candle_core::Device;
 use lanekeep_policy::{
     Architecture, Ewc, EwcMode, Examples, PilotNet, diagonal_fisher, save_checkpoint,
 };
-use lanekeep_sim::seed;
+use lanekeep_seed as seed;
 
 use super::config::Coverage;
 use super::iteration::{examples_of, select};

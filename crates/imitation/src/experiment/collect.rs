@@ -14,7 +14,8 @@
 //! that spreads its budget over the route, whoever steered.
 
 use lanekeep_policy::PilotNet;
-use lanekeep_sim::{Driver, Mixture, PurePursuit, seed};
+use lanekeep_seed as seed;
+use lanekeep_sim::{Driver, Mixture, PurePursuit};
 
 use super::config::{Algorithm, ExperimentConfig};
 use super::results::{Phase, RunResult};

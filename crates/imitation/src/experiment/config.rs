@@ -339,7 +339,7 @@ impl Default for DaggerConfig {
 }
 
 fn default_seed() -> u64 {
-    20180423
+    lanekeep_seed::THESIS_SEED
 }
 fn default_iterations() -> u32 {
     10
@@ -661,11 +661,8 @@ impl ExperimentConfig {
         self.sim.validate().map_err(|e| format!("sim: {e}"))?;
         self.camera.validate().map_err(|e| format!("camera: {e}"))?;
         let (w, h) = (self.camera.input_width, self.camera.input_height);
-        if (w, h) != (200, 66) {
-            return Err(format!(
-                "camera.input_width x input_height is {w}x{h}, but the policy takes 200x66"
-            ));
-        }
+        lanekeep_policy::check_input_size(w, h)
+            .map_err(|e| format!("camera.input_width, input_height: {e}"))?;
         Ok(())
     }
 

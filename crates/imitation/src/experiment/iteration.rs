@@ -11,7 +11,7 @@ use lanekeep_policy::{
     Ewc, EwcMode, Examples, FRAME_BYTES, PilotNet, Reservoir, diagonal_fisher, evaluate_mse,
     load_checkpoint, save_checkpoint,
 };
-use lanekeep_sim::seed;
+use lanekeep_seed as seed;
 
 use super::collect::collect;
 use super::config::Algorithm;

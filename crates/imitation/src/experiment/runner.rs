@@ -305,7 +305,7 @@ impl Ctx<'_> {
             return Ok(None);
         }
         let tcfg = lanekeep_policy::TrainConfig {
-            seed: lanekeep_sim::seed::derive(self.cfg.seed, &format!("{label}/train")),
+            seed: lanekeep_seed::derive(self.cfg.seed, &format!("{label}/train")),
             ..self.cfg.train
         };
         let (c, report) = crate::classifier::train_classifier(
@@ -316,7 +316,7 @@ impl Ctx<'_> {
                 self.cfg.collection.classifier_threshold,
             ),
             previous,
-            lanekeep_sim::seed::derive(self.cfg.seed, &format!("{label}/init")),
+            lanekeep_seed::derive(self.cfg.seed, &format!("{label}/init")),
             &tcfg,
             |s, n| self.stage(algorithm, iteration, Stage::Train, s as u64, n as u64),
         )?;
@@ -402,7 +402,7 @@ impl Ctx<'_> {
     ) -> Result<lanekeep_policy::TrainReport> {
         let tcfg = lanekeep_policy::TrainConfig {
             epochs,
-            seed: lanekeep_sim::seed::derive(self.cfg.seed, label),
+            seed: lanekeep_seed::derive(self.cfg.seed, label),
             ..self.cfg.train
         };
         Ok(lanekeep_policy::train_split(

@@ -13,7 +13,8 @@ use std::path::Path;
 
 use lanekeep_policy::PilotNet;
 use lanekeep_render::{Backend, CameraConfig, Renderer, SceneConfig};
-use lanekeep_sim::{RunRecord, SimConfig, seed};
+use lanekeep_seed as seed;
+use lanekeep_sim::{RunRecord, SimConfig};
 use lanekeep_track::Track;
 use rayon::prelude::*;
 

@@ -1,12 +1,18 @@
-//! Named, independent random streams split from one `u64` seed.
+//! Named, independent random streams split from one `u64` seed: the one place where
+//! lanekeep turns a seed into randomness, shared by the simulator, the learner and the loop.
 //!
-//! Every source of randomness in a run (start pose, actuator noise, ...) draws from its own
-//! [`ChaCha8Rng`] whose seed is a hash of the parent seed and the stream's name, so adding
-//! a draw to one stream never shifts another, and runs executed in any order or in
-//! parallel give the same numbers.
+//! Every source of randomness (a run's start pose and actuator noise, a dataset split, the
+//! shuffling and dropout of a training, a reservoir) draws from its own [`ChaCha8Rng`]
+//! whose seed is a hash of the parent seed and the stream's name, so adding a draw to one
+//! stream never shifts another, and runs executed in any order or in parallel give the
+//! same numbers. Names are paths (`"base/record"`, `"train/shuffle"`); a name's meaning is
+//! fixed once results have been published with it.
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+
+/// The thesis's seed (its date, 2018-04-23): the default of every command and preset.
+pub const THESIS_SEED: u64 = 20_180_423;
 
 /// SplitMix64 finaliser: a bijective 64-bit mixer.
 fn mix(mut z: u64) -> u64 {
@@ -56,9 +62,15 @@ mod tests {
     }
 
     #[test]
-    fn derive_is_stable() {
-        // A changed hash would silently change every published result: pin it.
-        assert_eq!(derive(20180423, "start"), derive(20180423, "start"));
+    fn derived_values_are_pinned() {
+        // A changed hash would silently change every published result: these are the
+        // real values (checked against an independent implementation of FNV-1a and
+        // SplitMix64), not the function compared with itself.
         assert_eq!(mix(0), 0xE220_A839_7B1D_CDAF);
+        assert_eq!(derive(THESIS_SEED, "base/record"), 0x0CE8_FD20_90D4_0B25);
+        assert_eq!(derive(THESIS_SEED, "train/shuffle"), 0x5D95_930E_8227_A038);
+        assert_eq!(derive(THESIS_SEED, "train/dropout"), 0x9F85_1A58_97F0_380B);
+        assert_eq!(derive(THESIS_SEED, "train/split"), 0x8CE7_84C4_BABA_38A8);
+        assert_eq!(run_seed(THESIS_SEED, "train1", 1), 0xEF5D_B7C8_C1B9_1844);
     }
 }
