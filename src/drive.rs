@@ -349,8 +349,12 @@ fn drive_with_camera_saving(
         let (Some(out), k) = (&out, obs.decision) else {
             return Ok(());
         };
-        write_atomic(&out.join(format!("input-{k:05}.png")), &input.to_png()?)
-            .map_err(|e| lanekeep_imitation::ImitationError::Config(e.to_string()))?;
+        write_atomic(&out.join(format!("input-{k:05}.png")), &input.to_png()?).map_err(|e| {
+            lanekeep_imitation::ImitationError::Failed {
+                what: format!("saving the frames of {}", nt.stem),
+                reason: e.to_string(),
+            }
+        })?;
         if args.full_frames_every > 0 && k % args.full_frames_every == 0 {
             full.push((k, camera_pose(cam, &obs.body)));
         }

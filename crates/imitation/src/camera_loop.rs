@@ -52,13 +52,17 @@ pub fn drive_with_camera_from(
             // A broken driver (a NaN model, a failed inference) fails the run: it is
             // never scored as one that steered straight.
             Some(steer) if !steer.is_finite() => {
-                return Err(ImitationError::Config(format!(
-                    "{}: the steering command at decision {} (s = {:.1} m) is {steer}, not a \
-                     number the car can take",
-                    track.source().display(),
-                    obs.decision,
-                    obs.frenet.s
-                )));
+                return Err(ImitationError::Failed {
+                    what: format!(
+                        "{} at decision {} (s = {:.1} m)",
+                        track.source().display(),
+                        obs.decision,
+                        obs.frenet.s
+                    ),
+                    reason: format!(
+                        "the steering command is {steer}, not a number the car can take"
+                    ),
+                });
             }
             Some(steer) if sim.step_decision(steer).is_none() => {}
             _ => break,

@@ -1,4 +1,5 @@
-//! The one error type of the imitation crate.
+//! The one error type of the imitation crate. Every variant says where (a file or folder,
+//! or the run that failed) and what is wrong.
 
 use std::path::PathBuf;
 
@@ -21,6 +22,43 @@ pub enum ImitationError {
         /// What is wrong.
         reason: String,
     },
+    /// A config file is not valid TOML or has an unknown key, or a state file an
+    /// experiment wrote (results, splits, identity) does not parse or disagrees with its folder.
+    #[error("{path}: {reason}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// What the reader said.
+        reason: String,
+    },
+    /// A setting is out of range or contradicts another.
+    #[error("{path}: {field}: {reason}")]
+    Invalid {
+        /// The config file, or `<config>` for one built in code.
+        path: PathBuf,
+        /// The dotted key, e.g. `base.samples`.
+        field: String,
+        /// What is wrong, with the limit where there is one.
+        reason: String,
+    },
+    /// An output was refused before anything was written: in use by another writer,
+    /// overlapping an input, holding files another program wrote, or not resumable.
+    #[error("{path}: {reason}")]
+    Refused {
+        /// The output.
+        path: PathBuf,
+        /// Why, and what to do instead.
+        reason: String,
+    },
+    /// A run or stage cannot go on: a non-finite steering command, a failed inference,
+    /// nothing left to collect.
+    #[error("{what}: {reason}")]
+    Failed {
+        /// The run or stage (a track file and decision, an algorithm and iteration).
+        what: String,
+        /// What went wrong.
+        reason: String,
+    },
     /// The simulator refused its configuration.
     #[error(transparent)]
     Sim(#[from] lanekeep_sim::SimError),
@@ -33,9 +71,17 @@ pub enum ImitationError {
     /// The policy failed (training diverged, a checkpoint is corrupt, ...).
     #[error(transparent)]
     Policy(#[from] lanekeep_policy::PolicyError),
-    /// A setting is out of range.
-    #[error("{0}")]
-    Config(String),
+}
+
+impl ImitationError {
+    /// A setting of a config built in code (no file behind it).
+    pub fn setting(field: &str, reason: impl Into<String>) -> Self {
+        ImitationError::Invalid {
+            path: PathBuf::from("<config>"),
+            field: field.to_string(),
+            reason: reason.into(),
+        }
+    }
 }
 
 /// Result alias of the imitation crate.

@@ -39,14 +39,17 @@ impl OutputLock {
         if !crate::paths::is_empty_folder(dir)? {
             let last = std::fs::read_to_string(dir.join(LOCK_FILE)).unwrap_or_default();
             if !last.contains(&format!("({owner}")) {
-                return Err(ImitationError::Config(format!(
-                    "{}: holds files that `{owner}` did not write{}; choose a new or empty folder (nothing was written)",
-                    dir.display(),
-                    match last.trim() {
-                        "" => String::new(),
-                        holder => format!(" (last written by {holder})"),
-                    }
-                )));
+                return Err(ImitationError::Refused {
+                    path: dir.to_path_buf(),
+                    reason: format!(
+                        "holds files that `{owner}` did not write{}; choose a new or empty \
+                         folder (nothing was written)",
+                        match last.trim() {
+                            "" => String::new(),
+                            holder => format!(" (last written by {holder})"),
+                        }
+                    ),
+                });
             }
         }
         Self::folder(dir, what)
@@ -87,15 +90,18 @@ impl OutputLock {
                     std::thread::sleep(std::time::Duration::from_millis(10));
                 }
                 let holder = holder.trim();
-                return Err(ImitationError::Config(format!(
-                    "{}: in use by another writer ({}); wait for it to end, or choose another output",
-                    target.display(),
-                    if holder.is_empty() {
-                        "a process that has not said which".to_string()
-                    } else {
-                        holder.to_string()
-                    }
-                )));
+                return Err(ImitationError::Refused {
+                    path: target.to_path_buf(),
+                    reason: format!(
+                        "in use by another writer ({}); wait for it to end, or choose another \
+                         output",
+                        if holder.is_empty() {
+                            "a process that has not said which"
+                        } else {
+                            holder
+                        }
+                    ),
+                });
             }
             Err(TryLockError::Error(e)) => return Err(io(e)),
         }

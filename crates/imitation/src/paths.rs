@@ -60,12 +60,14 @@ pub fn check_apart(output: &Path, inputs: &[&Path], what: &str) -> Result<()> {
         } else {
             continue;
         };
-        return Err(ImitationError::Config(format!(
-            "{}: the {what} {how} the input {}; choose an output apart from the inputs \
-             (nothing was written)",
-            output.display(),
-            input.display()
-        )));
+        return Err(ImitationError::Refused {
+            path: output.to_path_buf(),
+            reason: format!(
+                "the {what} {how} the input {}; choose an output apart from the inputs \
+                 (nothing was written)",
+                input.display()
+            ),
+        });
     }
     Ok(())
 }

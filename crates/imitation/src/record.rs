@@ -73,13 +73,13 @@ pub fn record_expert(
     mut progress: impl FnMut(u64),
 ) -> Result<RecordSummary> {
     if plan.samples == 0 {
-        return Err(ImitationError::Config("samples must be at least 1".into()));
+        return Err(ImitationError::setting("samples", "must be at least 1"));
     }
     if !(plan.every.is_finite() && plan.every > 0.0) {
-        return Err(ImitationError::Config(format!(
-            "the recording stride must be positive, got {}",
-            plan.every
-        )));
+        return Err(ImitationError::setting(
+            "every",
+            format!("the recording stride must be positive, got {}", plan.every),
+        ));
     }
     let mut written = 0u64;
     let mut runs = 0;
@@ -87,10 +87,13 @@ pub fn record_expert(
     let mut expert = PurePursuit::default();
     while written < plan.samples {
         if runs >= plan.max_runs {
-            return Err(ImitationError::Config(format!(
-                "only {written} of {} samples after {runs} runs on {}",
-                plan.samples, plan.track_name
-            )));
+            return Err(ImitationError::Failed {
+                what: format!("recording on {}", plan.track_name),
+                reason: format!(
+                    "only {written} of {} samples after {runs} runs",
+                    plan.samples
+                ),
+            });
         }
         runs += 1;
         let run_seed = seed::run_seed(plan.seed, &plan.track_name, runs);

@@ -154,12 +154,16 @@ impl Default for SafetyConfig {
 
 impl SafetyConfig {
     /// Checks ranges.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::experiment::config::ConfigIssue> {
+        use crate::experiment::config::issue;
         let pos = |name: &str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(format!("safety.{name} must be positive, got {v}"))
+                Err(issue(
+                    &format!("safety.{name}"),
+                    format!("must be positive, got {v}"),
+                ))
             }
         };
         pos("max_lateral_m", self.max_lateral_m)?;
@@ -169,10 +173,16 @@ impl SafetyConfig {
         pos("handback_lateral_m", self.handback_lateral_m)?;
         pos("handback_heading_deg", self.handback_heading_deg)?;
         if self.handback_lateral_m >= self.max_lateral_m {
-            return Err("safety.handback_lateral_m must be below max_lateral_m".into());
+            return Err(issue(
+                "safety.handback_lateral_m",
+                "must be below max_lateral_m",
+            ));
         }
         if self.k == 0 || self.ttc_decisions == 0 {
-            return Err("safety.k and safety.ttc_decisions must be at least 1".into());
+            return Err(issue(
+                "safety.k, safety.ttc_decisions",
+                "must be at least 1",
+            ));
         }
         Ok(())
     }

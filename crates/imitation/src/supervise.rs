@@ -117,8 +117,9 @@ pub fn drive_supervised_from(
     mut on_decision: impl FnMut(&Observation<'_>, &Image, &Supervised) -> Result<bool>,
 ) -> Result<SupervisedRun> {
     if watch.criterion == Criterion::Classifier && watch.classifier.is_none() {
-        return Err(crate::error::ImitationError::Config(
-            "the classifier criterion needs a safety classifier".into(),
+        return Err(crate::error::ImitationError::setting(
+            "collection.safety",
+            "the classifier criterion needs a safety classifier",
         ));
     }
     let mut rule = SafetyRule::new(*watch.safety, watch.criterion);
@@ -129,12 +130,15 @@ pub fn drive_supervised_from(
         let policy_cmd = policy.steer(obs);
         if !policy_cmd.is_finite() {
             // Even while the expert steers: the model is broken, not merely wrong.
-            return Err(crate::error::ImitationError::Config(format!(
-                "{}: the policy's steering command at decision {} (s = {:.1} m) is {policy_cmd}",
-                track.source().display(),
-                obs.decision,
-                obs.frenet.s
-            )));
+            return Err(crate::error::ImitationError::Failed {
+                what: format!(
+                    "{} at decision {} (s = {:.1} m)",
+                    track.source().display(),
+                    obs.decision,
+                    obs.frenet.s
+                ),
+                reason: format!("the policy's steering command is {policy_cmd}"),
+            });
         }
         let expert_cmd = expert.command(obs);
         let predicted = match watch.criterion {

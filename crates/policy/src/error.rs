@@ -23,9 +23,17 @@ pub enum PolicyError {
         /// The loss value.
         value: f32,
     },
-    /// A configuration value is out of range.
-    #[error("{0}")]
-    Config(String),
+    /// A setting (training config, architecture, EWC) is out of range.
+    #[error("{field}: {reason}")]
+    Invalid {
+        /// The setting, dotted (`batch_size`, `architecture.convs[2].stride`).
+        field: String,
+        /// What is wrong, with the limit where there is one.
+        reason: String,
+    },
+    /// The examples given cannot be trained on (none left, mismatched sizes).
+    #[error("training data: {0}")]
+    Data(String),
     /// A checkpoint could not be read or written, or does not fit the model.
     #[error("{path}: {reason}")]
     Checkpoint {

@@ -137,16 +137,18 @@ impl Ewc {
     /// No anchors yet.
     pub fn new(lambda: f64, mode: EwcMode) -> Result<Self> {
         if !(lambda.is_finite() && lambda >= 0.0) {
-            return Err(PolicyError::Config(format!(
-                "EWC lambda must be finite and >= 0, got {lambda}"
-            )));
+            return Err(PolicyError::Invalid {
+                field: "ewc.lambda".into(),
+                reason: format!("must be finite and >= 0, got {lambda}"),
+            });
         }
         if let EwcMode::Online { gamma } = mode
             && !(0.0..=1.0).contains(&gamma)
         {
-            return Err(PolicyError::Config(format!(
-                "online EWC gamma must be in [0, 1], got {gamma}"
-            )));
+            return Err(PolicyError::Invalid {
+                field: "ewc.online_gamma".into(),
+                reason: format!("must be in [0, 1], got {gamma}"),
+            });
         }
         Ok(Self {
             lambda,

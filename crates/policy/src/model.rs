@@ -120,9 +120,10 @@ impl Architecture {
     pub fn validate(&self) -> Result<()> {
         use limits::*;
         let bad = |field: String, reason: String| {
-            Err(crate::error::PolicyError::Config(format!(
-                "architecture.{field}: {reason}"
-            )))
+            Err(crate::error::PolicyError::Invalid {
+                field: format!("architecture.{field}"),
+                reason,
+            })
         };
         for (field, text) in [("name", &self.name), ("normalisation", &self.normalisation)] {
             let n = text.chars().count();

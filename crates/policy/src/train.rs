@@ -48,42 +48,44 @@ impl Default for TrainConfig {
 impl TrainConfig {
     /// Checks ranges.
     pub fn validate(&self) -> Result<()> {
-        let bad = |m: String| Err(PolicyError::Config(m));
-        if self.epochs == 0 {
-            return bad("epochs must be at least 1 (zero epochs would train nothing)".into());
-        }
-        if self.epochs > 10_000 {
-            return bad(format!(
-                "epochs: {} is above the limit of 10000",
-                self.epochs
-            ));
+        let bad = |field: &str, reason: String| {
+            Err(PolicyError::Invalid {
+                field: field.to_string(),
+                reason,
+            })
+        };
+        if !(1..=10_000).contains(&self.epochs) {
+            return bad(
+                "epochs",
+                format!(
+                    "{} is outside the limits 1..=10000 (zero epochs would train nothing)",
+                    self.epochs
+                ),
+            );
         }
         if !(1..=4096).contains(&self.batch_size) {
-            return bad(format!(
-                "batch_size: {} is outside the limits 1..=4096",
-                self.batch_size
-            ));
+            return bad(
+                "batch_size",
+                format!("{} is outside the limits 1..=4096", self.batch_size),
+            );
         }
         if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
-            return bad(format!(
-                "learning_rate must be positive, got {}",
-                self.learning_rate
-            ));
+            return bad(
+                "learning_rate",
+                format!("must be positive, got {}", self.learning_rate),
+            );
         }
         if !(self.l2.is_finite() && self.l2 >= 0.0) {
-            return bad(format!("l2 must be >= 0, got {}", self.l2));
+            return bad("l2", format!("must be >= 0, got {}", self.l2));
         }
         if !(self.keep_prob > 0.0 && self.keep_prob <= 1.0) {
-            return bad(format!(
-                "keep_prob must be in (0, 1], got {}",
-                self.keep_prob
-            ));
+            return bad("keep_prob", format!("must be in (0, 1], got {}", self.keep_prob));
         }
         if !(0.0..0.9).contains(&self.validation_fraction) {
-            return bad(format!(
-                "validation_fraction must be in [0, 0.9), got {}",
-                self.validation_fraction
-            ));
+            return bad(
+                "validation_fraction",
+                format!("must be in [0, 0.9), got {}", self.validation_fraction),
+            );
         }
         Ok(())
     }
@@ -228,7 +230,7 @@ pub fn train_split(
     validation.check()?;
     let t0 = std::time::Instant::now();
     if data.is_empty() {
-        return Err(PolicyError::Config(format!(
+        return Err(PolicyError::Data(format!(
             "no training examples left ({} held out for validation)",
             validation.len()
         )));

@@ -146,8 +146,10 @@ pub fn collect(
         criterion: cfg.collection.safety.criterion(),
         classifier,
     };
-    let (phase, legs) = plan_legs(cfg, tracks, previous)
-        .ok_or_else(|| ImitationError::Config("nothing to collect: every run finished".into()))?;
+    let (phase, legs) = plan_legs(cfg, tracks, previous).ok_or_else(|| ImitationError::Failed {
+        what: format!("{} iteration {iteration}: collection", algorithm.as_str()),
+        reason: "nothing to collect: every run finished".into(),
+    })?;
     let c = &cfg.collection;
     // DAgger keeps every k-th frame, k chosen so that the budget spreads over one pass of
     // all legs (keeping every frame would spend it on the first few hundred metres).
@@ -170,9 +172,11 @@ pub fn collect(
         out.runs += 1;
         let nt = &tracks[leg.track];
         if !nt.is_training() {
-            return Err(ImitationError::Config(
-                "internal error: a collection leg on the test track or an extra track".into(),
-            ));
+            return Err(ImitationError::Failed {
+                what: format!("{} iteration {iteration}: collection", algorithm.as_str()),
+                reason: "internal error: a collection leg on the test track or an extra track"
+                    .into(),
+            });
         }
         // Iteration 1 starts from the one base model: as in the thesis, every
         // SafeDAgger-style algorithm gets the same first data (DAgger drives a mixture).
@@ -232,11 +236,10 @@ pub fn collect(
         progress(out.samples, c.budget);
     }
     if out.samples == 0 {
-        return Err(ImitationError::Config(format!(
-            "{} iteration {iteration}: {} collection runs gave no samples",
-            algorithm.as_str(),
-            out.runs
-        )));
+        return Err(ImitationError::Failed {
+            what: format!("{} iteration {iteration}: collection", algorithm.as_str()),
+            reason: format!("{} collection runs gave no samples", out.runs),
+        });
     }
     Ok(out)
 }

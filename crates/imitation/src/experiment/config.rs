@@ -434,12 +434,46 @@ pub const PRESETS: [(&str, &str); 5] = [
     ),
 ];
 
+/// A setting out of range or contradicting another: the dotted field and why.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ConfigIssue {
+    /// The dotted key (`base.samples`), or several joined by commas.
+    pub field: String,
+    /// What is wrong, with the limit where there is one.
+    pub reason: String,
+}
+
+impl std::fmt::Display for ConfigIssue {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.field, self.reason)
+    }
+}
+
+impl ConfigIssue {
+    /// The issue as an error about the config file `path`.
+    pub fn at(self, path: &Path) -> ImitationError {
+        ImitationError::Invalid {
+            path: path.to_path_buf(),
+            field: self.field,
+            reason: self.reason,
+        }
+    }
+}
+
+/// A [`ConfigIssue`] for `field`.
+pub(crate) fn issue(field: &str, reason: impl Into<String>) -> ConfigIssue {
+    ConfigIssue {
+        field: field.to_string(),
+        reason: reason.into(),
+    }
+}
+
 impl ExperimentConfig {
     /// Parses `text` (from `path`, which names errors), resolves the track paths against
     /// `base_dir`, and validates.
     pub fn from_toml_str(text: &str, path: &Path, base_dir: &Path) -> Result<Self> {
         let mut cfg: ExperimentConfig =
-            toml::from_str(text).map_err(|e| ImitationError::Dataset {
+            toml::from_str(text).map_err(|e| ImitationError::Parse {
                 path: path.to_path_buf(),
                 reason: format!("not a valid experiment config: {e}"),
             })?;
@@ -456,10 +490,7 @@ impl ExperimentConfig {
         cfg.tracks.train = cfg.tracks.train.iter().map(resolve).collect();
         cfg.tracks.test = resolve(&cfg.tracks.test);
         cfg.evaluation.extra_tracks = cfg.evaluation.extra_tracks.iter().map(resolve).collect();
-        cfg.validate().map_err(|reason| ImitationError::Dataset {
-            path: path.to_path_buf(),
-            reason,
-        })?;
+        cfg.validate().map_err(|issue| issue.at(path))?;
         Ok(cfg)
     }
 
@@ -467,7 +498,7 @@ impl ExperimentConfig {
     /// samples, a 10^6-example batch) is refused at load with the field and the limit named,
     /// not met as an out-of-memory abort hours later. Frames are held in memory (~40 KB
     /// each): the sample limits keep one aggregate under ~8 GB.
-    fn check_limits(&self) -> std::result::Result<(), String> {
+    fn check_limits(&self) -> std::result::Result<(), ConfigIssue> {
         let c = &self.collection;
         let counts: [(&str, u64, u64); 14] = [
             ("name (characters)", self.name.chars().count() as u64, 200),
@@ -503,23 +534,18 @@ impl ExperimentConfig {
         ];
         for (field, v, max) in counts {
             if v > max {
-                return Err(format!("{field}: {v} is above the limit of {max}"));
+                return Err(issue(field, format!("{v} is above the limit of {max}")));
             }
         }
-        let reals: [(&str, f64, f64); 5] = [
+        let reals: [(&str, f64, f64); 4] = [
             ("collection.lead_m", c.lead_m, 10_000.0),
             ("collection.after_m", c.after_m, 10_000.0),
             ("collection.perturb_amplitude", c.perturb_amplitude, 2.0),
-            (
-                "collection.classifier_threshold",
-                c.classifier_threshold.abs(),
-                1e6,
-            ),
             ("ewc.lambda", self.ewc.lambda, 1e12),
         ];
         for (field, v, max) in reals {
             if v > max {
-                return Err(format!("{field}: {v} is above the limit of {max}"));
+                return Err(issue(field, format!("{v} is above the limit of {max}")));
             }
         }
         Ok(())
@@ -535,53 +561,68 @@ impl ExperimentConfig {
     /// A preset by name, its tracks resolved inside `repo` (the folder holding `assets/`).
     pub fn preset(name: &str, repo: &Path) -> Result<Self> {
         let (_, text) = PRESETS.iter().find(|(n, _)| *n == name).ok_or_else(|| {
-            ImitationError::Config(format!(
-                "no preset named {name:?} (have: {})",
-                PRESETS.map(|(n, _)| n).join(", ")
-            ))
+            ImitationError::setting(
+                "preset",
+                format!(
+                    "no preset named {name:?} (have: {})",
+                    PRESETS.map(|(n, _)| n).join(", ")
+                ),
+            )
         })?;
         let dir = repo.join("assets/experiments");
         Self::from_toml_str(text, &dir.join(format!("{name}.toml")), &dir)
     }
 
     /// Checks ranges and consistency; the message names the field.
-    pub fn validate(&self) -> std::result::Result<(), String> {
+    pub fn validate(&self) -> std::result::Result<(), ConfigIssue> {
         if self.iterations == 0 {
-            return Err("iterations must be at least 1".into());
+            return Err(issue("iterations", "must be at least 1"));
         }
         self.check_limits()?;
         if self.algorithms.is_empty() {
-            return Err("algorithms must name at least one algorithm".into());
+            return Err(issue("algorithms", "must name at least one algorithm"));
         }
         let mut seen = self.algorithms.clone();
         seen.sort();
         seen.dedup();
         if seen.len() != self.algorithms.len() {
-            return Err("algorithms lists an algorithm twice".into());
+            return Err(issue("algorithms", "lists an algorithm twice"));
         }
         if self.tracks.train.is_empty() {
-            return Err("tracks.train must list at least one training track".into());
+            return Err(issue(
+                "tracks.train",
+                "must list at least one training track",
+            ));
         }
         let stems: Vec<String> = self.track_paths().iter().map(|p| stem(p)).collect();
         for (i, s) in stems.iter().enumerate() {
             if stems[..i].contains(s) {
-                return Err(format!(
-                    "tracks: two tracks share the file name {s:?} (names identify tracks in results)"
+                return Err(issue(
+                    "tracks",
+                    format!(
+                        "two tracks share the file name {s:?} (names identify tracks in results)"
+                    ),
                 ));
             }
         }
         if self.base.track >= self.tracks.train.len() {
-            return Err(format!(
-                "base.track is {} but there are {} training tracks",
-                self.base.track,
-                self.tracks.train.len()
+            return Err(issue(
+                "base.track",
+                format!(
+                    "is {} but there are {} training tracks",
+                    self.base.track,
+                    self.tracks.train.len()
+                ),
             ));
         }
         if self.base.samples == 0 {
-            return Err("base.samples must be at least 1".into());
+            return Err(issue("base.samples", "must be at least 1"));
         }
         if self.collection.budget == 0 || self.collection.max_runs == 0 {
-            return Err("collection.budget and collection.max_runs must be at least 1".into());
+            return Err(issue(
+                "collection.budget, collection.max_runs",
+                "must be at least 1",
+            ));
         }
         let c = &self.collection;
         for (name, v) in [
@@ -590,79 +631,91 @@ impl ExperimentConfig {
             ("collection.perturb_amplitude", c.perturb_amplitude),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("{name} must be finite and >= 0, got {v}"));
+                return Err(issue(name, format!("must be finite and >= 0, got {v}")));
             }
         }
         if !(0.0..=1.0).contains(&c.perturb_rate) {
-            return Err(format!(
-                "collection.perturb_rate must be in [0, 1], got {}",
-                c.perturb_rate
+            return Err(issue(
+                "collection.perturb_rate",
+                format!("must be in [0, 1], got {}", c.perturb_rate),
             ));
         }
         if !c.classifier_threshold.is_finite() {
-            return Err("collection.classifier_threshold must be finite".into());
+            return Err(issue("collection.classifier_threshold", "must be finite"));
         }
         if c.stretches == 0 {
-            return Err("collection.stretches must be at least 1".into());
+            return Err(issue("collection.stretches", "must be at least 1"));
         }
         if self.evaluation.runs == 0 {
-            return Err("evaluation.runs must be at least 1".into());
+            return Err(issue("evaluation.runs", "must be at least 1"));
         }
-        self.train.validate().map_err(|e| format!("train: {e}"))?;
+        self.train
+            .validate()
+            .map_err(|e| issue("train", e.to_string()))?;
         if self.train.validation_fraction <= 0.0 {
-            return Err(
-                "train.validation_fraction must be above 0: the experiment reports validation \
-                 and previous-data MSE on held-out examples"
-                    .into(),
-            );
+            return Err(issue(
+                "train.validation_fraction",
+                "must be above 0: the experiment reports validation and previous-data MSE on \
+                 held-out examples",
+            ));
         }
         if self.aggregate.epochs == 0 || self.base.epochs == Some(0) {
-            return Err("aggregate.epochs and base.epochs must be at least 1".into());
+            return Err(issue("aggregate.epochs, base.epochs", "must be at least 1"));
         }
         let e = &self.ewc;
         if !(e.lambda.is_finite() && e.lambda >= 0.0) {
-            return Err(format!(
-                "ewc.lambda must be finite and >= 0, got {}",
-                e.lambda
+            return Err(issue(
+                "ewc.lambda",
+                format!("must be finite and >= 0, got {}", e.lambda),
             ));
         }
         if !(0.0..=1.0).contains(&e.online_gamma) {
-            return Err(format!(
-                "ewc.online_gamma must be in [0, 1], got {}",
-                e.online_gamma
+            return Err(issue(
+                "ewc.online_gamma",
+                format!("must be in [0, 1], got {}", e.online_gamma),
             ));
         }
         let ewc_used = self.algorithms.iter().any(|a| a.uses_ewc());
         if ewc_used && (e.fisher_samples == 0 || e.fisher_samples as u64 >= c.budget) {
-            return Err(format!(
-                "ewc.fisher_samples ({}) must be at least 1 and below collection.budget ({})",
-                e.fisher_samples, c.budget
+            return Err(issue(
+                "ewc.fisher_samples",
+                format!(
+                    "({}) must be at least 1 and below collection.budget ({})",
+                    e.fisher_samples, c.budget
+                ),
             ));
         }
         // The base data's Fisher examples are always held out (one base model serves
         // every algorithm): at least half of it must be left to train on.
         if 2 * e.fisher_samples as u64 > self.base.samples {
-            return Err(format!(
-                "ewc.fisher_samples ({}) is more than half of base.samples ({}): the base \
+            return Err(issue(
+                "ewc.fisher_samples",
+                format!(
+                    "({}) is more than half of base.samples ({}): the base \
                  data's Fisher examples are held out of its training",
-                e.fisher_samples, self.base.samples
+                    e.fisher_samples, self.base.samples
+                ),
             ));
         }
         if self.rehearsal.capacity == 0 && self.algorithms.contains(&Algorithm::EwcSdRehearsal) {
-            return Err("rehearsal.capacity must be at least 1".into());
+            return Err(issue("rehearsal.capacity", "must be at least 1"));
         }
         if !(0.0..=1.0).contains(&self.dagger.beta_decay) {
-            return Err(format!(
-                "dagger.beta_decay must be in [0, 1], got {}",
-                self.dagger.beta_decay
+            return Err(issue(
+                "dagger.beta_decay",
+                format!("must be in [0, 1], got {}", self.dagger.beta_decay),
             ));
         }
         self.safety.validate()?;
-        self.sim.validate().map_err(|e| format!("sim: {e}"))?;
-        self.camera.validate().map_err(|e| format!("camera: {e}"))?;
+        self.sim.validate().map_err(|e| match e {
+            lanekeep_sim::SimError::Config { field, reason } => {
+                issue(&format!("sim.{field}"), reason)
+            }
+        })?;
+        self.camera.validate().map_err(|e| issue("camera", e))?;
         let (w, h) = (self.camera.input_width, self.camera.input_height);
         lanekeep_policy::check_input_size(w, h)
-            .map_err(|e| format!("camera.input_width, input_height: {e}"))?;
+            .map_err(|e| issue("camera.input_width, camera.input_height", e))?;
         Ok(())
     }
 

@@ -101,11 +101,10 @@ pub(super) fn run_iteration(
         .iter()
         .find(|s| !ctx.train_tracks().any(|t| t.stem == s.track))
     {
-        return Err(ImitationError::Config(format!(
-            "internal error: a sample from {} in {}",
-            s.track,
-            data_dir.display()
-        )));
+        return Err(ImitationError::Dataset {
+            path: data_dir.clone(),
+            reason: format!("internal error: a sample from {}", s.track),
+        });
     }
 
     // The split: this iteration's Fisher examples (EWC algorithms) and validation
@@ -278,10 +277,10 @@ pub(super) fn run_iteration(
         ("MSE on the previous data", previous_data_mse),
     ] {
         if !v.is_finite() {
-            return Err(ImitationError::Config(format!(
-                "{} iteration {i}: the {name} is {v} (nothing was saved for this iteration)",
-                a.as_str()
-            )));
+            return Err(ImitationError::Failed {
+                what: format!("{} iteration {i}: training", a.as_str()),
+                reason: format!("the {name} is {v} (nothing was saved for this iteration)"),
+            });
         }
     }
     // Where each anchor's Fisher came from, for outside checks: the previous model's

@@ -96,7 +96,7 @@ fn differences(prefix: &str, a: &serde_json::Value, b: &serde_json::Value, out: 
 fn check_identity(dir: &Path, cfg: &ExperimentConfig) -> Result<()> {
     let path = dir.join(IDENTITY);
     if !path.is_file() {
-        return Err(ImitationError::Dataset {
+        return Err(ImitationError::Refused {
             path,
             reason: "missing: the folder does not say what produced its data (an older \
                      lanekeep, or not an experiment), so it cannot be resumed safely"
@@ -106,7 +106,7 @@ fn check_identity(dir: &Path, cfg: &ExperimentConfig) -> Result<()> {
     let saved: Identity = read_json(&path)?;
     let now = Identity::of(cfg);
     if saved.version != now.version {
-        return Err(ImitationError::Dataset {
+        return Err(ImitationError::Refused {
             path,
             reason: format!(
                 "written by lanekeep {}, this is {}: results would mix two programs",
@@ -117,7 +117,7 @@ fn check_identity(dir: &Path, cfg: &ExperimentConfig) -> Result<()> {
     let mut diff = Vec::new();
     differences("", &saved.config, &now.config, &mut diff);
     if !diff.is_empty() {
-        return Err(ImitationError::Dataset {
+        return Err(ImitationError::Refused {
             path: dir.join("config.toml"),
             reason: format!(
                 "differs from the config that produced this folder's data ({}): {}; \
@@ -226,7 +226,7 @@ pub(super) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ImitationError +
 
 pub(super) fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
     let text = crate::fsutil::read_text(path, crate::fsutil::MAX_STATE_BYTES)?;
-    serde_json::from_str(&text).map_err(|e| ImitationError::Dataset {
+    serde_json::from_str(&text).map_err(|e| ImitationError::Parse {
         path: path.to_path_buf(),
         reason: format!("corrupt experiment state: {e}"),
     })
@@ -489,7 +489,8 @@ pub fn run_experiment(
     mode: Mode,
     opts: &RunOptions<'_>,
 ) -> Result<Results> {
-    cfg.validate().map_err(ImitationError::Config)?;
+    cfg.validate()
+        .map_err(|issue| issue.at(&dir.join("config.toml")))?;
     if mode == Mode::Fresh {
         let tracks = cfg.track_paths();
         let inputs: Vec<&Path> = tracks.iter().map(|p| p.as_path()).collect();
@@ -512,18 +513,21 @@ pub fn run_experiment(
                 .filter_map(|e| e.ok())
                 .any(|e| e.file_name() != LOCK_FILE);
             if used {
-                return Err(ImitationError::Config(format!(
-                    "{} is not empty: continue it with --resume {0}, or choose another folder",
-                    dir.display()
-                )));
+                return Err(ImitationError::Refused {
+                    path: dir.to_path_buf(),
+                    reason: format!(
+                        "is not empty: continue it with --resume {}, or choose another folder",
+                        dir.display()
+                    ),
+                });
             }
         }
         Mode::Resume => {
             if !dir.join("config.toml").is_file() {
-                return Err(ImitationError::Config(format!(
-                    "{} holds no experiment (no config.toml) to resume",
-                    dir.display()
-                )));
+                return Err(ImitationError::Refused {
+                    path: dir.to_path_buf(),
+                    reason: "holds no experiment (no config.toml) to resume".into(),
+                });
             }
             check_identity(dir, cfg)?;
         }
@@ -551,12 +555,15 @@ pub fn run_experiment(
         .expect("the test track is listed");
     for (k, t) in tracks.iter().enumerate().filter(|(_, t)| t.is_training()) {
         if t.track.same_road_as(&test.track) {
-            return Err(ImitationError::Config(format!(
-                "tracks.train[{k}] ({}) is the test track ({}) under another name: the same \
-                 road, and data is never collected on the test track",
-                cfg.tracks.train[k].display(),
-                cfg.tracks.test.display()
-            )));
+            return Err(ImitationError::Invalid {
+                path: cfg.tracks.train[k].clone(),
+                field: format!("tracks.train[{k}]"),
+                reason: format!(
+                    "is the test track ({}) under another name: the same road, and data is \
+                     never collected on the test track",
+                    cfg.tracks.test.display()
+                ),
+            });
         }
     }
     let adapter = adapter_name(&tracks[0].track, &cfg.camera, cfg.backend)?;
@@ -629,7 +636,7 @@ fn load_state(ctx: &Ctx<'_>, a: Algorithm) -> Result<AlgorithmState> {
     let state = if path.is_file() {
         let s: AlgorithmState = read_json(&path)?;
         if s.algorithm != a {
-            return Err(ImitationError::Dataset {
+            return Err(ImitationError::Parse {
                 path,
                 reason: format!(
                     "holds the state of {}, not {}",

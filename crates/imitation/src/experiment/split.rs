@@ -68,7 +68,7 @@ impl Split {
     /// Reads `path` and checks that it splits a dataset of `len` examples.
     pub fn load(path: &Path, len: usize) -> Result<Self> {
         let text = crate::fsutil::read_text(path, crate::fsutil::MAX_STATE_BYTES)?;
-        let bad = |reason: String| ImitationError::Dataset {
+        let bad = |reason: String| ImitationError::Parse {
             path: path.to_path_buf(),
             reason,
         };
