@@ -8,9 +8,6 @@ use lanekeep_sim::SimConfig;
 use lanekeep_track::Track;
 use serde::Serialize;
 
-/// Largest sim or camera config read, bytes.
-const CONFIG_LIMIT_BYTES: u64 = 1 << 20;
-
 /// A track with the name runs are filed under: the file stem.
 pub struct NamedTrack {
     /// File stem (`train1` for `tracks/train1.toml`).
@@ -41,39 +38,19 @@ pub fn load_tracks(paths: &[PathBuf]) -> Result<Vec<NamedTrack>> {
 
 /// Reads a simulator config (TOML; absent keys take defaults) or the defaults.
 pub fn load_sim_config(path: Option<&Path>) -> Result<SimConfig> {
-    let cfg = match path {
+    Ok(match path {
         None => SimConfig::default(),
-        Some(p) => {
-            let text = lanekeep_track::read_capped(p, CONFIG_LIMIT_BYTES)
-                .with_context(|| format!("{}: cannot read sim config", p.display()))?;
-            toml::from_str(&text)
-                .map_err(|e| anyhow::anyhow!("{}: {}", p.display(), e.to_string().trim_end()))?
-        }
-    };
-    cfg.validate().map_err(|e| match path {
-        Some(p) => anyhow::anyhow!("{}: {e}", p.display()),
-        None => anyhow::anyhow!("{e}"),
-    })?;
-    Ok(cfg)
+        Some(p) => SimConfig::load(p)?,
+    })
 }
 
 /// Reads a camera config (TOML fields of `lanekeep_render::CameraConfig`; absent keys take
 /// defaults) or the defaults.
 pub fn load_camera_config(path: Option<&Path>) -> Result<lanekeep_render::CameraConfig> {
-    let cam = match path {
+    Ok(match path {
         None => lanekeep_render::CameraConfig::default(),
-        Some(p) => {
-            let text = lanekeep_track::read_capped(p, CONFIG_LIMIT_BYTES)
-                .with_context(|| format!("{}: cannot read camera config", p.display()))?;
-            toml::from_str(&text)
-                .map_err(|e| anyhow::anyhow!("{}: {}", p.display(), e.to_string().trim_end()))?
-        }
-    };
-    cam.validate().map_err(|e| match path {
-        Some(p) => anyhow::anyhow!("{}: {e}", p.display()),
-        None => anyhow::anyhow!("{e}"),
-    })?;
-    Ok(cam)
+        Some(p) => lanekeep_render::CameraConfig::load(p)?,
+    })
 }
 
 /// Writes pretty JSON atomically.

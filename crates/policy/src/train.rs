@@ -79,7 +79,10 @@ impl TrainConfig {
             return bad("l2", format!("must be >= 0, got {}", self.l2));
         }
         if !(self.keep_prob > 0.0 && self.keep_prob <= 1.0) {
-            return bad("keep_prob", format!("must be in (0, 1], got {}", self.keep_prob));
+            return bad(
+                "keep_prob",
+                format!("must be in (0, 1], got {}", self.keep_prob),
+            );
         }
         if !(0.0..0.9).contains(&self.validation_fraction) {
             return bad(

@@ -55,7 +55,25 @@ impl Default for CameraConfig {
     }
 }
 
+/// Largest camera config file read, bytes.
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+
 impl CameraConfig {
+    /// Reads a TOML file of these fields (absent keys take their defaults) and validates
+    /// it; every error names the file.
+    pub fn load(path: &std::path::Path) -> crate::error::Result<Self> {
+        let file = |reason: String| crate::error::RenderError::File {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let text = lanekeep_track::read_capped(path, MAX_CONFIG_BYTES)
+            .map_err(|e| file(format!("cannot read camera config: {e}")))?;
+        let cam: CameraConfig = toml::from_str(&text)
+            .map_err(|e| file(format!("not a camera config: {}", e.to_string().trim_end())))?;
+        cam.validate().map_err(file)?;
+        Ok(cam)
+    }
+
     /// Checks ranges; errors name the field.
     pub fn validate(&self) -> Result<(), String> {
         let fin = |name: &str, v: f64, lo: f64, hi: f64| {

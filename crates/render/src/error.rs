@@ -17,6 +17,14 @@ pub enum RenderError {
     /// A camera or scene setting is invalid.
     #[error("{0}")]
     Config(String),
+    /// A camera config file cannot be read, is not valid TOML, or holds a value out of range.
+    #[error("{path}: {reason}")]
+    File {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What is wrong (the field named where one is at fault).
+        reason: String,
+    },
     /// Encoding or decoding an image failed.
     #[error("image: {0}")]
     Image(String),

@@ -125,7 +125,25 @@ fn bad(field: &str, reason: impl Into<String>) -> SimError {
     }
 }
 
+/// Largest sim config file read, bytes.
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+
 impl SimConfig {
+    /// Reads a TOML file of these fields (absent keys take their defaults) and validates
+    /// it; every error names the file.
+    pub fn load(path: &std::path::Path) -> Result<Self> {
+        let file = |reason: String| SimError::File {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let text = lanekeep_track::read_capped(path, MAX_CONFIG_BYTES)
+            .map_err(|e| file(format!("cannot read sim config: {e}")))?;
+        let cfg: SimConfig = toml::from_str(&text)
+            .map_err(|e| file(format!("not a sim config: {}", e.to_string().trim_end())))?;
+        cfg.validate().map_err(|e| file(e.to_string()))?;
+        Ok(cfg)
+    }
+
     /// Speed in metres per second.
     pub fn speed_mps(&self) -> f64 {
         self.speed_kmh / 3.6

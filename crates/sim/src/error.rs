@@ -3,6 +3,14 @@
 /// Invalid simulator configuration.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
+    /// A config file cannot be read, is not valid TOML, or holds a value out of range.
+    #[error("{path}: {reason}")]
+    File {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What is wrong (the field named where one is at fault).
+        reason: String,
+    },
     /// A configuration value is out of range.
     #[error("sim config: {field}: {reason}")]
     Config {

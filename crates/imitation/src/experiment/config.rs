@@ -711,6 +711,7 @@ impl ExperimentConfig {
             lanekeep_sim::SimError::Config { field, reason } => {
                 issue(&format!("sim.{field}"), reason)
             }
+            other => issue("sim", other.to_string()),
         })?;
         self.camera.validate().map_err(|e| issue("camera", e))?;
         let (w, h) = (self.camera.input_width, self.camera.input_height);
