@@ -273,7 +273,10 @@ pub fn run(args: &DriveArgs) -> Result<()> {
     write_json(&args.out.join("runs.json"), &rows)?;
     for (&(t, r), rec) in jobs.iter().zip(&records) {
         let path = traj_dir.join(format!("{}-run{r}.csv", tracks[t].stem));
-        write_atomic(&path, trajectory_csv(rec).as_bytes())?;
+        write_atomic(
+            &path,
+            lanekeep_sim::trajectory_csv(&rec.trajectory).as_bytes(),
+        )?;
     }
     for (t, nt) in tracks.iter().enumerate() {
         let paths: Vec<MapPath> = jobs
@@ -393,31 +396,6 @@ fn drive_with_camera_saving(
         }
     }
     Ok((rec, takeovers))
-}
-
-fn trajectory_csv(rec: &RunRecord) -> String {
-    let mut s = String::from(
-        "t_s,x_m,y_m,yaw_rad,speed_mps,s_m,lateral_m,heading_error_rad,steer,wheel_angle_rad,odometer_m\n",
-    );
-    for p in &rec.trajectory {
-        // `{}` prints the shortest representation that round-trips, so the CSV is exact.
-        let _ = writeln!(
-            s,
-            "{},{},{},{},{},{},{},{},{},{},{}",
-            p.t,
-            p.x,
-            p.y,
-            p.yaw,
-            p.speed,
-            p.s,
-            p.lateral,
-            p.heading_error,
-            p.steer,
-            p.wheel_angle,
-            p.odometer
-        );
-    }
-    s
 }
 
 /// The thesis's table 3.1 layout: one row per run, distance driven and finished per track.

@@ -84,7 +84,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
             .context("cannot start worker threads")?;
     }
     let (cfg, dir, mode) = if let Some(dir) = &args.resume {
-        let path = dir.join("config.toml");
+        let path = lanekeep_imitation::experiment::ExperimentDir(dir).config();
         let cfg = ExperimentConfig::load(&path)
             .with_context(|| format!("cannot resume {}", dir.display()))?;
         (cfg, dir.clone(), Mode::Resume)

@@ -8,7 +8,7 @@ use lanekeep_imitation::Dataset;
 use lanekeep_imitation::experiment::collect::collect;
 use lanekeep_imitation::experiment::workers::NamedTrack;
 use lanekeep_imitation::experiment::{
-    Algorithm, ExperimentConfig, Mode, Phase, Results, RunOptions, RunResult, dataset_dir,
+    Algorithm, ExperimentConfig, ExperimentDir, Mode, Phase, Results, RunOptions, RunResult,
     run_experiment,
 };
 use lanekeep_imitation::{DatasetWriter, FrameShape};
@@ -108,7 +108,7 @@ fn every_algorithm_iterates_never_on_the_test_track_and_resume_equals_uninterrup
     let test = "short_sharp";
     for &alg in &cfg.algorithms {
         for it in a.iterations.iter().filter(|i| i.algorithm == alg) {
-            let ds = Dataset::open(&dataset_dir(&whole, alg, it.iteration)).unwrap();
+            let ds = Dataset::open(&ExperimentDir(&whole).stage(alg, it.iteration).data()).unwrap();
             assert_eq!(ds.len() as u64, it.samples);
             for s in ds.samples() {
                 assert_ne!(s.track, test, "{alg:?} iteration {}", it.iteration);
@@ -119,13 +119,13 @@ fn every_algorithm_iterates_never_on_the_test_track_and_resume_equals_uninterrup
     }
     // Iteration 1 starts from the one base model: the SafeDAgger family shares its data.
     let first = |alg| {
-        let ds = Dataset::open(&dataset_dir(&whole, alg, 1)).unwrap();
+        let ds = Dataset::open(&ExperimentDir(&whole).stage(alg, 1).data()).unwrap();
         (ds.samples().to_vec(), ds.all_frames().unwrap())
     };
     assert_eq!(first(Algorithm::Naive), first(Algorithm::EwcSdRehearsal));
     assert_ne!(first(Algorithm::Naive).0, first(Algorithm::Dagger).0);
     // DAgger keeps frames at a stride that spreads its budget over the failing tracks.
-    let dagger = Dataset::open(&dataset_dir(&whole, Algorithm::Dagger, 1)).unwrap();
+    let dagger = Dataset::open(&ExperimentDir(&whole).stage(Algorithm::Dagger, 1).data()).unwrap();
     let first_run: Vec<u64> = dagger
         .samples()
         .iter()
@@ -147,7 +147,7 @@ fn every_algorithm_iterates_never_on_the_test_track_and_resume_equals_uninterrup
         hi - lo > 100.0,
         "DAgger's data spans only {lo:.0}-{hi:.0} m"
     );
-    let base = Dataset::open(&dataset_dir(&whole, Algorithm::Naive, 0)).unwrap();
+    let base = Dataset::open(&ExperimentDir(&whole).stage(Algorithm::Naive, 0).data()).unwrap();
     assert_eq!(base.len(), 60);
     assert!(base.samples().iter().all(|s| s.track == "short_curves"));
     held_out_is_held_out(&whole, &cfg, &a);
@@ -207,10 +207,11 @@ fn every_algorithm_iterates_never_on_the_test_track_and_resume_equals_uninterrup
 /// examples each Fisher came from.
 fn held_out_is_held_out(dir: &Path, cfg: &ExperimentConfig, r: &Results) {
     use lanekeep_imitation::experiment::Split;
-    use lanekeep_imitation::experiment::runner::split_path;
     let split = |alg, i| {
-        let n = Dataset::open(&dataset_dir(dir, alg, i)).unwrap().len();
-        Split::load(&split_path(dir, alg, i), n).unwrap()
+        let n = Dataset::open(&ExperimentDir(dir).stage(alg, i).data())
+            .unwrap()
+            .len();
+        Split::load(&ExperimentDir(dir).stage(alg, i).split(), n).unwrap()
     };
     let info = |rel: &str| -> serde_json::Value {
         serde_json::from_str::<serde_json::Value>(
@@ -325,7 +326,7 @@ fn extra_tracks_are_evaluated_in_their_own_columns_and_never_collected_on() {
         it.all_finished, main_finished,
         "extra tracks decide nothing"
     );
-    let ds = Dataset::open(&dataset_dir(&dir, Algorithm::Naive, 1)).unwrap();
+    let ds = Dataset::open(&ExperimentDir(&dir).stage(Algorithm::Naive, 1).data()).unwrap();
     assert!(ds.samples().iter().all(|s| s.track != "short_left"));
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -372,7 +373,7 @@ fn the_learned_safety_classifier_can_stand_in_for_the_rule() {
     // The classifier, not the disagreement rule, chose which frames were collected.
     // (The rule run below keeps the same threshold field, unused in rule mode.)
     let kept = |d: &Path| {
-        Dataset::open(&dataset_dir(d, Algorithm::Safedagger, 1))
+        Dataset::open(&ExperimentDir(d).stage(Algorithm::Safedagger, 1).data())
             .unwrap()
             .samples()
             .iter()

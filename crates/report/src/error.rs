@@ -29,6 +29,9 @@ pub enum ReportError {
         /// What is wrong.
         reason: String,
     },
+    /// An experiment file (a trajectory, the config) is missing or malformed.
+    #[error(transparent)]
+    Experiment(#[from] lanekeep_imitation::ImitationError),
     /// The output name has an extension we cannot write.
     #[error("{path}: unsupported image format (use .png or .svg)")]
     Format {

@@ -1,9 +1,12 @@
 //! The report of an experiment folder: `DIR/report/` with the thesis's tables, figure 4.1,
 //! the cost table and plot, maps of the evaluation runs, and `summary.md` to open first.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use lanekeep_imitation::experiment::{Algorithm, ExperimentConfig, Results, RunResult};
+use lanekeep_imitation::experiment::layout::read_trajectory;
+use lanekeep_imitation::experiment::{
+    Algorithm, ExperimentConfig, ExperimentDir, Results, RunResult,
+};
 use lanekeep_track::Track;
 
 use crate::error::{ReportError, Result};
@@ -56,7 +59,7 @@ fn cannot_read(path: &Path, e: std::io::Error) -> ReportError {
 
 /// Loads `DIR/results.json`.
 pub fn load_results(dir: &Path) -> Result<Results> {
-    let path = dir.join("results.json");
+    let path = ExperimentDir(dir).results();
     let text = lanekeep_track::read_capped(&path, lanekeep_imitation::MAX_STATE_BYTES)
         .map_err(|e| cannot_read(&path, e))?;
     serde_json::from_str(&text).map_err(|e| ReportError::Input {
@@ -146,41 +149,15 @@ pub fn figure_panels(r: &Results) -> (Panel, Vec<Panel>) {
 }
 
 fn read_xy(path: &Path) -> Result<Vec<(f64, f64)>> {
-    let text = lanekeep_track::read_capped(path, lanekeep_imitation::MAX_STATE_BYTES)
-        .map_err(|e| cannot_read(path, e))?;
-    let mut pts = Vec::new();
-    for (k, line) in text.lines().enumerate().skip(1) {
-        let mut f = line.split(',');
-        let (_, x, y) = (f.next(), f.next(), f.next());
-        match (
-            x.and_then(|v| v.parse().ok()),
-            y.and_then(|v| v.parse().ok()),
-        ) {
-            (Some(x), Some(y)) => pts.push((x, y)),
-            _ => {
-                return Err(ReportError::Input {
-                    path: path.to_path_buf(),
-                    reason: format!("line {}: not a trajectory row", k + 1),
-                });
-            }
-        }
-    }
-    Ok(pts)
-}
-
-fn eval_dir(dir: &Path, a: Algorithm, i: u32) -> PathBuf {
-    if i == 0 {
-        dir.join("base/eval")
-    } else {
-        lanekeep_imitation::experiment::iteration_dir(dir, a, i).join("eval")
-    }
+    Ok(read_trajectory(path)?.iter().map(|p| (p.x, p.y)).collect())
 }
 
 fn map_of(dir: &Path, track: &Track, runs: &[&RunResult], title: String, out: &Path) -> Result<()> {
     let mut paths = Vec::new();
     for r in runs {
-        let csv =
-            eval_dir(dir, r.algorithm, r.iteration).join(format!("{}-run{}.csv", r.track, r.run));
+        let csv = ExperimentDir(dir)
+            .stage(r.algorithm, r.iteration)
+            .trajectory(&r.track, r.run);
         let points = if csv.is_file() {
             read_xy(&csv)?
         } else {
@@ -231,8 +208,8 @@ pub struct Written {
 /// the evaluation trajectories). Maps are skipped when the tracks cannot be found.
 pub fn write_report(dir: &Path) -> Result<Written> {
     let r = load_results(dir)?;
-    let cfg = ExperimentConfig::load(&dir.join("config.toml")).ok();
-    let out = dir.join("report");
+    let cfg = ExperimentConfig::load(&ExperimentDir(dir).config()).ok();
+    let out = ExperimentDir(dir).report();
     std::fs::create_dir_all(&out).map_err(io(&out))?;
     let mut w = Written::default();
     let mut table = |name: &str, t: &Table| -> Result<()> {

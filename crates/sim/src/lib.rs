@@ -34,6 +34,7 @@ pub mod driver;
 pub mod episode;
 pub mod error;
 pub mod expert;
+pub mod trajectory;
 pub mod vehicle;
 
 pub use config::{NoiseConfig, SimConfig, VehicleConfig};
@@ -41,4 +42,5 @@ pub use driver::{CameraFrame, Constant, Driver, Mixture, Observation};
 pub use episode::{EndReason, RunRecord, Simulation, TrajectoryPoint, run_episode};
 pub use error::{Result, SimError};
 pub use expert::PurePursuit;
+pub use trajectory::{TRAJECTORY_HEADER, parse_trajectory_csv, trajectory_csv};
 pub use vehicle::{BodyPose, CarWorld, Pose2};

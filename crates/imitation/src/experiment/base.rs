@@ -11,6 +11,7 @@ use lanekeep_seed as seed;
 
 use super::config::Coverage;
 use super::iteration::{examples_of, select};
+use super::layout::{ExperimentDir, StageDir};
 use super::results::{BaseResult, RunResult};
 use super::runner::{Ctx, Progress, Stage, finished_summary, io, read_json, remove_dir};
 use super::split::Split;
@@ -30,14 +31,16 @@ pub(super) struct BaseState {
 /// Loads the base model's state, or builds it: records, trains, consolidates, evaluates.
 pub(super) fn ensure_base(ctx: &Ctx<'_>) -> Result<BaseState> {
     let cfg = ctx.cfg;
-    let bdir = ctx.dir.join("base");
-    let state_path = bdir.join("state.json");
+    let layout = ExperimentDir(ctx.dir);
+    let bdir = layout.base();
+    let stage = StageDir(bdir.clone());
+    let state_path = layout.base_state();
     if state_path.is_file() {
         return read_json(&state_path);
     }
     remove_dir(&bdir)?;
     std::fs::create_dir_all(&bdir).map_err(io(&bdir))?;
-    let data_dir = bdir.join("data");
+    let data_dir = stage.data();
     let t0 = Instant::now();
     let bt = ctx
         .train_tracks()
@@ -72,7 +75,7 @@ pub(super) fn ensure_base(ctx: &Ctx<'_>) -> Result<BaseState> {
         cfg.train.validation_fraction,
         seed::derive(cfg.seed, "base/split"),
     );
-    split.save(&bdir.join("split.json"))?;
+    split.save(&stage.split())?;
     let (all_frames, all_labels) = examples_of(&ds, None)?;
     let (frames, labels) = select(&all_frames, &all_labels, &split.train);
     let (vframes, vlabels) = select(&all_frames, &all_labels, &split.validation);
@@ -97,7 +100,7 @@ pub(super) fn ensure_base(ctx: &Ctx<'_>) -> Result<BaseState> {
         None,
         (None, 0),
     )?;
-    write_json_atomic(&bdir.join("train.json"), &report)?;
+    write_json_atomic(&stage.train_report(), &report)?;
     // SafeDAgger's safety classifier for the base model, when the config uses one.
     ctx.train_classifier(
         &net,
@@ -107,7 +110,7 @@ pub(super) fn ensure_base(ctx: &Ctx<'_>) -> Result<BaseState> {
         },
         None,
         "base/safety",
-        &bdir.join("safety"),
+        &stage.classifier(),
         (None, 0),
     )?;
     let mut fisher_s = 0.0;
@@ -129,7 +132,7 @@ pub(super) fn ensure_base(ctx: &Ctx<'_>) -> Result<BaseState> {
         .map(|_| serde_json::json!({"dataset": "base/data", "indices": split.fisher}))
         .collect();
     save_checkpoint(
-        &bdir.join("model"),
+        &stage.model(),
         &net,
         ewc.as_ref(),
         serde_json::json!({"experiment": cfg.name, "iteration": 0, "samples": ds.len(),
@@ -140,7 +143,7 @@ pub(super) fn ensure_base(ctx: &Ctx<'_>) -> Result<BaseState> {
     let evals = evaluate(cfg, &ctx.tracks, &net, cfg.algorithms[0], 0, &|d, n| {
         ctx.stage(None, 0, Stage::Evaluate, d, n)
     })?;
-    write_trajectories(&bdir.join("eval"), &evals)?;
+    write_trajectories(&stage.eval(), &evals)?;
     let eval_s = t.elapsed().as_secs_f64();
     let state = BaseState {
         result: BaseResult {

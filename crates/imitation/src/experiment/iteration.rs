@@ -15,11 +15,9 @@ use lanekeep_seed as seed;
 
 use super::collect::collect;
 use super::config::Algorithm;
+use super::layout::{ExperimentDir, StageDir};
 use super::results::{AlgorithmState, IterationResult, RunResult, Timing};
-use super::runner::{
-    Ctx, Stage, dataset_dir, finished_counts, io, iteration_dir, model_path, relative, remove_dir,
-    split_path,
-};
+use super::runner::{Ctx, Stage, finished_counts, io, relative, remove_dir};
 use super::split::Split;
 use super::workers::{evaluate, write_trajectories};
 use crate::dataset::{Dataset, DatasetWriter, FrameShape};
@@ -65,21 +63,23 @@ pub(super) fn run_iteration(
 ) -> Result<()> {
     let cfg = ctx.cfg;
     let dir = ctx.dir;
-    let final_dir = iteration_dir(dir, a, i);
-    let work = final_dir.with_file_name(format!("iter-{i:02}.partial"));
+    let layout = ExperimentDir(dir);
+    let final_dir = layout.iteration(a, i);
+    let work = layout.partial(a, i);
+    let stage = StageDir(work.clone());
     remove_dir(&work)?;
     std::fs::create_dir_all(&work).map_err(io(&work))?;
     let label = |what: &str| format!("{what}/{}/{i}", a.as_str());
 
     // The previous model, from disk (as a resumed run would have it).
-    let ck = load_checkpoint(&model_path(dir, a, i - 1), &Device::Cpu)?;
+    let ck = load_checkpoint(&layout.stage(a, i - 1).model(), &Device::Cpu)?;
     let net = ck.net;
     let beta = (a == Algorithm::Dagger).then(|| cfg.dagger.beta_decay.powi(i as i32));
     let classifier = ctx.load_classifier(a, i - 1)?;
 
     // Collect.
     let t = Instant::now();
-    let data_dir = work.join("data");
+    let data_dir = stage.data();
     let mut writer = DatasetWriter::create(&data_dir, FrameShape::MODEL_INPUT)?;
     let collected = collect(
         cfg,
@@ -131,7 +131,7 @@ pub(super) fn run_iteration(
         cfg.train.validation_fraction,
         seed::derive(cfg.seed, &label("split")),
     );
-    split.save(&work.join("split.json"))?;
+    split.save(&stage.split())?;
     // The new data is read once; the training, validation and Fisher sets are taken from
     // memory.
     let (new_frames, new_labels) = examples_of(&new, None)?;
@@ -140,8 +140,8 @@ pub(super) fn run_iteration(
     let mut kept_examples = 0u64;
     if a.aggregates() {
         for k in 0..i {
-            let ds = Dataset::open(&dataset_dir(dir, a, k))?;
-            let sk = Split::load(&split_path(dir, a, k), ds.len())?;
+            let ds = Dataset::open(&layout.stage(a, k).data())?;
+            let sk = Split::load(&layout.stage(a, k).split(), ds.len())?;
             let (f, l) = examples_of(&ds, None)?;
             let (tf, tl) = select(&f, &l, &sk.train);
             frames.extend_from_slice(&tf);
@@ -155,8 +155,8 @@ pub(super) fn run_iteration(
     if a == Algorithm::EwcSdRehearsal {
         if state.reservoir.is_none() {
             // The reservoir starts from the base data's training examples.
-            let base_ds = Dataset::open(&dataset_dir(dir, a, 0))?;
-            let base_split = Split::load(&split_path(dir, a, 0), base_ds.len())?;
+            let base_ds = Dataset::open(&layout.stage(a, 0).data())?;
+            let base_split = Split::load(&layout.stage(a, 0).split(), base_ds.len())?;
             let mut r = Reservoir::new(cfg.rehearsal.capacity, seed::derive(cfg.seed, "rehearsal"));
             r.extend(base_split.train.iter().map(|&k| (0u32, k as u32)));
             state.reservoir = Some(r);
@@ -167,11 +167,11 @@ pub(super) fn run_iteration(
             by_iter.entry(it).or_default().push(k as usize);
         }
         for (it, idx) in by_iter {
-            let ds = Dataset::open(&dataset_dir(dir, a, it))?;
-            let sk = Split::load(&split_path(dir, a, it), ds.len())?;
+            let ds = Dataset::open(&layout.stage(a, it).data())?;
+            let sk = Split::load(&layout.stage(a, it).split(), ds.len())?;
             if let Some(k) = idx.iter().find(|k| sk.train.binary_search(k).is_err()) {
                 return Err(ImitationError::Dataset {
-                    path: split_path(dir, a, it),
+                    path: layout.stage(a, it).split(),
                     reason: format!("the reservoir holds example {k}, which is held out"),
                 });
             }
@@ -184,7 +184,7 @@ pub(super) fn run_iteration(
     // The EWC state to train under.
     let mut ewc = if uses_ewc {
         let mut e = ck.ewc.ok_or_else(|| ImitationError::Dataset {
-            path: model_path(dir, a, i - 1),
+            path: layout.stage(a, i - 1).model(),
             reason: "checkpoint has no EWC state".into(),
         })?;
         e.lambda = cfg.ewc.lambda;
@@ -228,7 +228,7 @@ pub(super) fn run_iteration(
         (Some(a), i),
     )?;
     drop(vframes);
-    crate::fsutil::write_json_atomic(&work.join("train.json"), &report)?;
+    crate::fsutil::write_json_atomic(&stage.train_report(), &report)?;
     let classifier_unsafe_share = ctx.train_classifier(
         &net,
         &Examples {
@@ -237,7 +237,7 @@ pub(super) fn run_iteration(
         },
         classifier.map(|c| c.net),
         &label("safety"),
-        &work.join("safety"),
+        &stage.classifier(),
         (Some(a), i),
     )?;
     drop(frames);
@@ -262,8 +262,8 @@ pub(super) fn run_iteration(
     // held-out validation examples (all of it when it has none).
     let current_data_mse = mse_on(&net, &new_frames, &new_labels)?;
     drop(new_frames);
-    let prev_ds = Dataset::open(&dataset_dir(dir, a, i - 1))?;
-    let prev_split = Split::load(&split_path(dir, a, i - 1), prev_ds.len())?;
+    let prev_ds = Dataset::open(&layout.stage(a, i - 1).data())?;
+    let prev_split = Split::load(&layout.stage(a, i - 1).split(), prev_ds.len())?;
     let held_out = (!prev_split.validation.is_empty()).then_some(&prev_split.validation[..]);
     let (prev_frames, prev_labels) = examples_of(&prev_ds, held_out)?;
     let previous_data_mse = mse_on(&net, &prev_frames, &prev_labels)?;
@@ -293,12 +293,12 @@ pub(super) fn run_iteration(
         .unwrap_or_default();
     if ewc.is_some() {
         anchors.push(serde_json::json!({
-            "dataset": relative(dir, &dataset_dir(dir, a, i)),
+            "dataset": relative(dir, &layout.stage(a, i).data()),
             "indices": split.fisher,
         }));
     }
     save_checkpoint(
-        &work.join("model"),
+        &stage.model(),
         &net,
         ewc.as_ref(),
         serde_json::json!({"experiment": cfg.name, "algorithm": a.as_str(), "iteration": i,
@@ -312,7 +312,7 @@ pub(super) fn run_iteration(
     let evals = evaluate(cfg, &ctx.tracks, &net, a, i, &|d, n| {
         ctx.stage(Some(a), i, Stage::Evaluate, d, n)
     })?;
-    write_trajectories(&work.join("eval"), &evals)?;
+    write_trajectories(&stage.eval(), &evals)?;
     let eval_s = t.elapsed().as_secs_f64();
     let runs: Vec<RunResult> = evals.into_iter().map(|e| e.result).collect();
     let finished = finished_counts(&ctx.tracks, &runs);

@@ -6,21 +6,21 @@
 //! and DAgger's retraining on all data, EWC-SD's penalty on the new data, rehearsal with a
 //! reservoir; see [`config::Algorithm`]), and the evaluation round
 //! ([`workers::evaluate`]: each track driven `runs` times, plus the takeovers needed).
-//! Results land in `results.json` ([`results`]); the layout of the folder and how resuming
-//! works are described in [`runner`].
+//! Results land in `results.json` ([`results`]); the folder's layout is [`layout`] and how
+//! resuming works is described in [`runner`].
 
 mod base;
 pub mod collect;
 pub mod config;
 mod iteration;
+pub mod layout;
 pub mod results;
 pub mod runner;
 pub mod split;
 pub mod workers;
 
 pub use config::{Algorithm, Coverage, ExperimentConfig, PRESETS, SafetyMode};
+pub use layout::{ExperimentDir, StageDir};
 pub use results::{AlgorithmState, IterationResult, Phase, Results, RunResult, Timing};
-pub use runner::{
-    Mode, Progress, RESULTS_FORMAT, RunOptions, Stage, dataset_dir, iteration_dir, run_experiment,
-};
+pub use runner::{Mode, Progress, RESULTS_FORMAT, RunOptions, Stage, run_experiment};
 pub use split::Split;

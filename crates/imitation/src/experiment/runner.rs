@@ -2,21 +2,7 @@
 //! train, consolidate, evaluate), with state written atomically after each so that a
 //! killed run resumes where it stopped and ends exactly as an uninterrupted one.
 //!
-//! Layout of an experiment folder:
-//!
-//! ```text
-//! .lanekeep.lock               held by the one process writing the folder
-//! config.toml                  the resolved config (track paths absolute)
-//! identity.json                that config and the program's version, checked on resume
-//! results.json                 every run and iteration so far (rewritten after each)
-//! log.txt                      one line per stage, with wall times
-//! base/data/                   the expert's demonstrations (a dataset)
-//! base/model.{safetensors,json}  the base model (with the base task's Fisher)
-//! base/eval/*.csv              its evaluation trajectories
-//! base/state.json              written last: the base is complete
-//! algorithms/<name>/iter-NN/{data/, model.*, eval/}   one folder per iteration
-//! algorithms/<name>/state.json what the algorithm needs to continue
-//! ```
+//! The folder's layout is [`super::layout`].
 //!
 //! An iteration is built in `iter-NN.partial/` and renamed when complete; on resume,
 //! partial folders and iterations beyond the state are removed and redone. Every random
@@ -26,7 +12,7 @@
 
 use std::collections::BTreeMap;
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Mutex;
 
 use lanekeep_track::Track;
@@ -36,6 +22,7 @@ use super::base::{BaseState, ensure_base};
 use super::collect::needs_data;
 use super::config::{Algorithm, ExperimentConfig, stem};
 use super::iteration::run_iteration;
+use super::layout::{ExperimentDir, IDENTITY};
 use super::results::{AlgorithmState, BaseResult, Results, RunResult};
 use super::workers::{NamedTrack, adapter_name};
 use crate::error::{ImitationError, Result};
@@ -44,9 +31,6 @@ use crate::lock::{LOCK_FILE, OutputLock};
 
 /// `results.json`'s format tag.
 pub const RESULTS_FORMAT: &str = "lanekeep-experiment-results/1";
-
-/// The file that records what produced a folder's data.
-pub const IDENTITY: &str = "identity.json";
 
 /// What produced an experiment folder's data: the resolved config and the program's
 /// version, written with the first file and compared on every resume.
@@ -94,7 +78,7 @@ fn differences(prefix: &str, a: &serde_json::Value, b: &serde_json::Value, out: 
 
 /// Refuses to resume `dir` with `cfg` unless `cfg` and this program are what produced it.
 fn check_identity(dir: &Path, cfg: &ExperimentConfig) -> Result<()> {
-    let path = dir.join(IDENTITY);
+    let path = ExperimentDir(dir).identity();
     if !path.is_file() {
         return Err(ImitationError::Refused {
             path,
@@ -118,7 +102,7 @@ fn check_identity(dir: &Path, cfg: &ExperimentConfig) -> Result<()> {
     differences("", &saved.config, &now.config, &mut diff);
     if !diff.is_empty() {
         return Err(ImitationError::Refused {
-            path: dir.join("config.toml"),
+            path: ExperimentDir(dir).config(),
             reason: format!(
                 "differs from the config that produced this folder's data ({}): {}; \
                  restore it, or start a new experiment",
@@ -239,32 +223,6 @@ pub(super) fn remove_dir(path: &Path) -> Result<()> {
     Ok(())
 }
 
-/// The folder of `algorithm`'s iteration `i` (`iter-01`, ...).
-pub fn iteration_dir(dir: &Path, algorithm: Algorithm, i: u32) -> PathBuf {
-    dir.join("algorithms")
-        .join(algorithm.as_str())
-        .join(format!("iter-{i:02}"))
-}
-
-/// The dataset of `algorithm`'s iteration `i` (0: the base data).
-pub fn dataset_dir(dir: &Path, algorithm: Algorithm, i: u32) -> PathBuf {
-    if i == 0 {
-        dir.join("base/data")
-    } else {
-        iteration_dir(dir, algorithm, i).join("data")
-    }
-}
-
-/// The split of `algorithm`'s dataset of iteration `i` (0: the base data) into Fisher,
-/// validation and training examples.
-pub fn split_path(dir: &Path, algorithm: Algorithm, i: u32) -> PathBuf {
-    if i == 0 {
-        dir.join("base/split.json")
-    } else {
-        iteration_dir(dir, algorithm, i).join("split.json")
-    }
-}
-
 /// `path` relative to the experiment folder `dir`, with `/` separators (for provenance
 /// that survives moving the folder).
 pub(super) fn relative(dir: &Path, path: &Path) -> String {
@@ -273,19 +231,6 @@ pub(super) fn relative(dir: &Path, path: &Path) -> String {
         .map(|c| c.as_os_str().to_string_lossy().into_owned())
         .collect::<Vec<_>>()
         .join("/")
-}
-
-pub(super) fn model_path(dir: &Path, algorithm: Algorithm, i: u32) -> PathBuf {
-    if i == 0 {
-        dir.join("base/model")
-    } else {
-        iteration_dir(dir, algorithm, i).join("model")
-    }
-}
-
-/// The safety classifier saved beside `algorithm`'s model of iteration `i`.
-pub(super) fn classifier_path(dir: &Path, algorithm: Algorithm, i: u32) -> PathBuf {
-    model_path(dir, algorithm, i).with_file_name("safety")
 }
 
 impl Ctx<'_> {
@@ -341,7 +286,7 @@ impl Ctx<'_> {
             return Ok(None);
         }
         let ck = lanekeep_policy::load_checkpoint(
-            &classifier_path(self.dir, algorithm, i),
+            &ExperimentDir(self.dir).stage(algorithm, i).classifier(),
             &candle_core::Device::Cpu,
         )?;
         Ok(Some(crate::classifier::SafetyClassifier {
@@ -373,7 +318,7 @@ impl Ctx<'_> {
 
     pub(super) fn log(&self, line: &str) {
         let _g = self.log.lock();
-        let path = self.dir.join("log.txt");
+        let path = ExperimentDir(self.dir).log();
         if let Ok(mut f) = std::fs::OpenOptions::new()
             .create(true)
             .append(true)
@@ -429,7 +374,7 @@ impl Ctx<'_> {
             Some(&self.base),
             &states,
         );
-        write_json_atomic(&self.dir.join("results.json"), &r)?;
+        write_json_atomic(&ExperimentDir(self.dir).results(), &r)?;
         Ok(r)
     }
 }
@@ -490,7 +435,7 @@ pub fn run_experiment(
     opts: &RunOptions<'_>,
 ) -> Result<Results> {
     cfg.validate()
-        .map_err(|issue| issue.at(&dir.join("config.toml")))?;
+        .map_err(|issue| issue.at(&ExperimentDir(dir).config()))?;
     if mode == Mode::Fresh {
         let tracks = cfg.track_paths();
         let inputs: Vec<&Path> = tracks.iter().map(|p| p.as_path()).collect();
@@ -523,7 +468,7 @@ pub fn run_experiment(
             }
         }
         Mode::Resume => {
-            if !dir.join("config.toml").is_file() {
+            if !ExperimentDir(dir).config().is_file() {
                 return Err(ImitationError::Refused {
                     path: dir.to_path_buf(),
                     reason: "holds no experiment (no config.toml) to resume".into(),
@@ -568,8 +513,8 @@ pub fn run_experiment(
     }
     let adapter = adapter_name(&tracks[0].track, &cfg.camera, cfg.backend)?;
     if mode == Mode::Fresh {
-        write_atomic(&dir.join("config.toml"), cfg.to_toml().as_bytes())?;
-        write_json_atomic(&dir.join(IDENTITY), &Identity::of(cfg))?;
+        write_atomic(&ExperimentDir(dir).config(), cfg.to_toml().as_bytes())?;
+        write_json_atomic(&ExperimentDir(dir).identity(), &Identity::of(cfg))?;
     }
     let mut ctx = Ctx {
         dir,
@@ -631,8 +576,8 @@ pub(super) fn finished_summary(tracks: &[NamedTrack], runs: &[RunResult]) -> Str
 }
 
 fn load_state(ctx: &Ctx<'_>, a: Algorithm) -> Result<AlgorithmState> {
-    let adir = ctx.dir.join("algorithms").join(a.as_str());
-    let path = adir.join("state.json");
+    let adir = ExperimentDir(ctx.dir).algorithm(a);
+    let path = ExperimentDir(ctx.dir).algorithm_state(a);
     let state = if path.is_file() {
         let s: AlgorithmState = read_json(&path)?;
         if s.algorithm != a {
@@ -710,9 +655,9 @@ fn run_algorithm(ctx: &Ctx<'_>, a: Algorithm) -> Result<()> {
                 state.stopped = Some("max_iterations".into());
             }
         }
-        let adir = ctx.dir.join("algorithms").join(a.as_str());
+        let adir = ExperimentDir(ctx.dir).algorithm(a);
         std::fs::create_dir_all(&adir).map_err(io(&adir))?;
-        write_json_atomic(&adir.join("state.json"), &state)?;
+        write_json_atomic(&ExperimentDir(ctx.dir).algorithm_state(a), &state)?;
         ctx.states
             .lock()
             .expect("state lock")

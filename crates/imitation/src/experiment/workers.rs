@@ -7,7 +7,6 @@
 //! sharing one. Frames do not depend on which renderer drew them.
 
 use std::cell::RefCell;
-use std::io::Write;
 use std::mem::ManuallyDrop;
 use std::path::Path;
 
@@ -219,25 +218,19 @@ pub fn drive_policy(
     })
 }
 
-/// Writes the evaluation runs' trajectories as CSV files into `dir`
-/// (`<track>-run<r>.csv`: t, x, y, s, lateral offset, heading error, steering).
+/// Writes the evaluation runs' trajectories into `dir` (`<track>-run<r>.csv`), in the
+/// one trajectory format ([`lanekeep_sim::trajectory_csv`]) that `lanekeep drive` writes too.
 pub fn write_trajectories(dir: &Path, runs: &[Evaluated]) -> Result<()> {
-    let io = |p: &Path, source| ImitationError::Io {
-        path: p.to_path_buf(),
+    std::fs::create_dir_all(dir).map_err(|source| ImitationError::Io {
+        path: dir.to_path_buf(),
         source,
-    };
-    std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
+    })?;
     for e in runs {
-        let p = dir.join(format!("{}-run{}.csv", e.result.track, e.result.run));
-        let mut text = String::from("t_s,x_m,y_m,s_m,lateral_m,heading_error_rad,steer\n");
-        for q in &e.record.trajectory {
-            text.push_str(&format!(
-                "{:.2},{:.3},{:.3},{:.3},{:.4},{:.5},{:.4}\n",
-                q.t, q.x, q.y, q.s, q.lateral, q.heading_error, q.steer
-            ));
-        }
-        let mut f = std::fs::File::create(&p).map_err(|e| io(&p, e))?;
-        f.write_all(text.as_bytes()).map_err(|e| io(&p, e))?;
+        let p = super::layout::trajectory_file(dir, &e.result.track, e.result.run);
+        crate::fsutil::write_atomic(
+            &p,
+            lanekeep_sim::trajectory_csv(&e.record.trajectory).as_bytes(),
+        )?;
     }
     Ok(())
 }
