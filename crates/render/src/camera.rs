@@ -70,17 +70,21 @@ impl CameraConfig {
             .map_err(|e| file(format!("cannot read camera config: {e}")))?;
         let cam: CameraConfig = toml::from_str(&text)
             .map_err(|e| file(format!("not a camera config: {}", e.to_string().trim_end())))?;
-        cam.validate().map_err(file)?;
+        cam.validate().map_err(|e| file(e.to_string()))?;
         Ok(cam)
     }
 
     /// Checks ranges; errors name the field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> crate::error::Result<()> {
+        let bad = |field: &str, reason: String| crate::error::RenderError::Invalid {
+            field: format!("camera.{field}"),
+            reason,
+        };
         let fin = |name: &str, v: f64, lo: f64, hi: f64| {
             if v.is_finite() && v >= lo && v <= hi {
                 Ok(())
             } else {
-                Err(format!("camera.{name}: {v} is outside {lo}..={hi}"))
+                Err(bad(name, format!("{v} is outside {lo}..={hi}")))
             }
         };
         fin("height_m", self.height_m, 0.2, 10.0)?;
@@ -90,7 +94,10 @@ impl CameraConfig {
         fin("near_m", self.near_m, 0.01, 10.0)?;
         fin("far_m", self.far_m, self.near_m + 1.0, 10_000.0)?;
         if self.pitch_deg >= 0.5 * self.fov_y_deg {
-            return Err("camera.pitch_deg: the horizon must stay in view (pitch below half the field of view)".into());
+            return Err(bad(
+                "pitch_deg",
+                "the horizon must stay in view (pitch below half the field of view)".into(),
+            ));
         }
         for (name, v) in [
             ("width", self.width),
@@ -99,13 +106,13 @@ impl CameraConfig {
             ("input_height", self.input_height),
         ] {
             if !(8..=4096).contains(&v) {
-                return Err(format!("camera.{name}: {v} is outside 8..=4096"));
+                return Err(bad(name, format!("{v} is outside 8..=4096")));
             }
         }
         if !(1..=4).contains(&self.supersample) {
-            return Err(format!(
-                "camera.supersample: {} is outside 1..=4",
-                self.supersample
+            return Err(bad(
+                "supersample",
+                format!("{} is outside 1..=4", self.supersample),
             ));
         }
         for (name, v) in [
@@ -113,10 +120,13 @@ impl CameraConfig {
             ("input_height", self.input_height),
         ] {
             if v * self.supersample > 4096 {
-                return Err(format!(
-                    "camera.{name}: {v} x supersample {} = {} pixels is above the limit of 4096",
-                    self.supersample,
-                    v * self.supersample
+                return Err(bad(
+                    name,
+                    format!(
+                        "{v} x supersample {} = {} pixels is above the limit of 4096",
+                        self.supersample,
+                        v * self.supersample
+                    ),
                 ));
             }
         }
@@ -351,12 +361,17 @@ mod tests {
             pitch_deg: 30.0,
             ..CameraConfig::default()
         };
-        assert!(c.validate().unwrap_err().contains("pitch_deg"));
+        assert!(c.validate().unwrap_err().to_string().contains("pitch_deg"));
         let c = CameraConfig {
             width: 0,
             ..CameraConfig::default()
         };
-        assert!(c.validate().unwrap_err().contains("camera.width"));
+        assert!(
+            c.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("camera.width")
+        );
         CameraConfig::default().validate().unwrap();
     }
 }

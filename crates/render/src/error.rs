@@ -14,9 +14,14 @@ pub enum RenderError {
     /// The device could not be created or failed.
     #[error("graphics device: {0}")]
     Device(String),
-    /// A camera or scene setting is invalid.
-    #[error("{0}")]
-    Config(String),
+    /// A camera setting is out of range, or a request exceeds the adapter's limits.
+    #[error("{field}: {reason}")]
+    Invalid {
+        /// The setting, dotted (`camera.input_width`).
+        field: String,
+        /// What is wrong, with the limit.
+        reason: String,
+    },
     /// A camera config file cannot be read, is not valid TOML, or holds a value out of range.
     #[error("{path}: {reason}")]
     File {

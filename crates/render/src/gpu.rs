@@ -178,7 +178,7 @@ impl Renderer {
         scene: &SceneConfig,
         backend: Backend,
     ) -> Result<Self> {
-        camera.validate().map_err(RenderError::Config)?;
+        camera.validate()?;
         let (_instance, adapter) = open_adapter(backend)?;
         let info = adapter.get_info();
         let adapter_name = format!("{} ({:?}, {})", info.name, info.backend, info.driver);
@@ -413,9 +413,13 @@ impl Renderer {
         let n = poses.len() as u32;
         let max = self.device.limits().max_texture_dimension_2d;
         if h * n > max {
-            return Err(RenderError::Config(format!(
-                "{n} tiles of {w}x{h} exceed the adapter's {max}-pixel texture limit; render fewer at once"
-            )));
+            return Err(RenderError::Invalid {
+                field: "tiles".into(),
+                reason: format!(
+                    "{n} tiles of {w}x{h} exceed the adapter's {max}-pixel texture limit; render \
+                     fewer at once"
+                ),
+            });
         }
         if u64::from(n) > self.uniform_slots {
             let (b, g) = Self::make_uniforms(&self.device, &self.bind_layout, u64::from(n));

@@ -713,7 +713,10 @@ impl ExperimentConfig {
             }
             other => issue("sim", other.to_string()),
         })?;
-        self.camera.validate().map_err(|e| issue("camera", e))?;
+        self.camera.validate().map_err(|e| match e {
+            lanekeep_render::RenderError::Invalid { field, reason } => issue(&field, reason),
+            other => issue("camera", other.to_string()),
+        })?;
         let (w, h) = (self.camera.input_width, self.camera.input_height);
         lanekeep_policy::check_input_size(w, h)
             .map_err(|e| issue("camera.input_width, camera.input_height", e))?;
