@@ -8,14 +8,12 @@ use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use lanekeep_imitation::{
-    PolicyDriver, SafetyConfig, camera_pose, drive_supervised, drive_with_camera,
+    PolicyDriver, SafetyConfig, camera_pose, drive_supervised, drive_with_camera, run_round,
 };
 use lanekeep_policy::{PilotNet, load_checkpoint};
-use lanekeep_render::{CameraConfig, Renderer, SceneConfig};
+use lanekeep_render::{CameraConfig, Renderer};
 use lanekeep_report::{MapOptions, MapPath, write_atomic, write_map};
-use lanekeep_seed as seed;
 use lanekeep_sim::{Driver, EndReason, PurePursuit, RunRecord, SimConfig, run_episode};
-use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::DriverKind;
@@ -216,33 +214,38 @@ pub fn run(args: &DriveArgs) -> Result<()> {
         .num_threads(args.jobs)
         .build()
         .context("cannot start worker threads")?;
+    // The experiment's round: the same seeds, order and renderer cache. The policy sees
+    // only the camera; the expert needs it only for --frames.
+    let names: Vec<(&str, &lanekeep_track::Track)> = tracks
+        .iter()
+        .map(|nt| (nt.stem.as_str(), &nt.track))
+        .collect();
+    let camera = (args.frames.is_some() || net.is_some()).then_some((&cam, args.backend.into()));
     let results: Vec<(RunRecord, Option<u32>)> = pool.install(|| {
-        jobs.par_iter()
-            .map_init(
-                || None,
-                |renderer: &mut Option<Renderer>, &(t, r)| {
-                    let nt = &tracks[t];
-                    let mut d = make_driver(args, net.as_ref());
-                    let run_seed = seed::run_seed(args.seed, &nt.stem, r);
-                    // The policy sees only the camera; the expert needs it only for --frames.
-                    let rec = if args.frames.is_none() && net.is_none() {
-                        (run_episode(&nt.track, &cfg, &mut *d, run_seed)?, None)
-                    } else {
-                        drive_with_camera_saving(
-                            args,
-                            renderer,
-                            nt,
-                            r,
-                            (&cfg, &cam),
-                            &mut *d,
-                            run_seed,
-                        )?
-                    };
-                    bar.inc(1);
-                    Ok(rec)
-                },
-            )
-            .collect::<Result<Vec<_>>>()
+        run_round(
+            &names,
+            args.runs,
+            1,
+            args.seed,
+            camera,
+            &|done, _| bar.set_position(done),
+            |job, renderer| {
+                let nt = &tracks[job.track_index];
+                let mut d = make_driver(args, net.as_ref());
+                match renderer {
+                    None => Ok((run_episode(&nt.track, &cfg, &mut *d, job.seed)?, None)),
+                    Some(r) => drive_with_camera_saving(
+                        args,
+                        r,
+                        nt,
+                        job.run,
+                        (&cfg, &cam),
+                        &mut *d,
+                        job.seed,
+                    ),
+                }
+            },
+        )
     })?;
     bar.finish_and_clear();
     let (records, takeovers): (Vec<RunRecord>, Vec<Option<u32>>) = results.into_iter().unzip();
@@ -320,30 +323,24 @@ pub fn run(args: &DriveArgs) -> Result<()> {
 /// One run with the camera on, writing PNGs as it goes when `--frames` is given.
 fn drive_with_camera_saving(
     args: &DriveArgs,
-    renderer: &mut Option<Renderer>,
+    r: &mut Renderer,
     nt: &NamedTrack,
     run: u32,
     (cfg, cam): (&SimConfig, &CameraConfig),
     driver: &mut dyn Driver,
     run_seed: u64,
-) -> Result<(RunRecord, Option<u32>)> {
-    // One renderer per worker thread, its scene swapped when the track changes.
-    let r = match renderer {
-        Some(r) => {
-            if r.track_source() != nt.track.source() {
-                r.load_track(&nt.track);
-            }
-            r
-        }
-        None => renderer.insert(
-            Renderer::new(&nt.track, cam, &SceneConfig::default(), args.backend.into())
-                .context("cannot start the renderer")?,
-        ),
+) -> lanekeep_imitation::Result<(RunRecord, Option<u32>)> {
+    let saving = |e: lanekeep_report::ReportError| lanekeep_imitation::ImitationError::Failed {
+        what: format!("saving the frames of {} run {run}", nt.stem),
+        reason: e.to_string(),
     };
     let dir = args.frames.as_deref();
     let out = dir.map(|d| d.join(format!("{}-run{run}", nt.stem)));
     if let Some(out) = &out {
-        ensure_dir(out)?;
+        std::fs::create_dir_all(out).map_err(|source| lanekeep_imitation::ImitationError::Io {
+            path: out.clone(),
+            source,
+        })?;
     }
     let mut full = Vec::new();
     let mut save = |obs: &lanekeep_sim::Observation<'_>,
@@ -352,12 +349,7 @@ fn drive_with_camera_saving(
         let (Some(out), k) = (&out, obs.decision) else {
             return Ok(());
         };
-        write_atomic(&out.join(format!("input-{k:05}.png")), &input.to_png()?).map_err(|e| {
-            lanekeep_imitation::ImitationError::Failed {
-                what: format!("saving the frames of {}", nt.stem),
-                reason: e.to_string(),
-            }
-        })?;
+        write_atomic(&out.join(format!("input-{k:05}.png")), &input.to_png()?).map_err(saving)?;
         if args.full_frames_every > 0 && k % args.full_frames_every == 0 {
             full.push((k, camera_pose(cam, &obs.body)));
         }
@@ -392,7 +384,8 @@ fn drive_with_camera_saving(
     if let Some(out) = &out {
         for (k, pose) in full {
             let frame = r.render_frame(&pose)?;
-            write_atomic(&out.join(format!("frame-{k:05}.png")), &frame.to_png()?)?;
+            write_atomic(&out.join(format!("frame-{k:05}.png")), &frame.to_png()?)
+                .map_err(saving)?;
         }
     }
     Ok((rec, takeovers))

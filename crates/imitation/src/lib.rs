@@ -28,6 +28,8 @@ pub mod lock;
 pub mod paths;
 pub mod phase2;
 pub mod record;
+pub mod renderers;
+pub mod round;
 pub mod safety;
 pub mod supervise;
 
@@ -40,6 +42,7 @@ pub use lock::{LOCK_FILE, OutputLock};
 pub use paths::{check_apart, is_empty_folder, resolve};
 pub use phase2::{Perturbed, Stretch, curvature_near, similar_stretches};
 pub use record::{RecordPlan, RecordSummary, record_expert};
+pub use round::{RoundRun, run_round};
 pub use safety::{
     Criterion, InControl, SafetyConfig, SafetyRule, Situation, Trigger, Verdict,
     time_to_line_crossing,

@@ -1,83 +1,20 @@
-//! Rendering on worker threads and the evaluation round.
-//!
-//! Every thread keeps the renderers it has made (one per track and camera), so a rayon
-//! pool renders in parallel with one wgpu device per thread. A renderer is taken out of
-//! the cache while it is in use: a thread that steals another job while waiting (rayon
-//! does, inside candle's and the kernels' parallel loops) makes its own rather than
-//! sharing one. Frames do not depend on which renderer drew them.
+//! The experiment's evaluation round (through [`crate::round`]) and its trajectories.
 
-use std::cell::RefCell;
-use std::mem::ManuallyDrop;
 use std::path::Path;
 
 use lanekeep_policy::PilotNet;
-use lanekeep_render::{Backend, CameraConfig, Renderer, SceneConfig};
-use lanekeep_seed as seed;
+use lanekeep_render::Renderer;
 use lanekeep_sim::{RunRecord, SimConfig};
 use lanekeep_track::Track;
-use rayon::prelude::*;
+
+pub use crate::renderers::{adapter_name, with_renderer};
 
 use super::config::{Algorithm, ExperimentConfig};
 use super::results::RunResult;
 use crate::camera_loop::drive_with_camera;
 use crate::error::{ImitationError, Result};
+use crate::round::run_round;
 use crate::supervise::{PolicyDriver, drive_supervised};
-
-struct Cached {
-    backend: Backend,
-    renderer: Renderer,
-}
-
-thread_local! {
-    // Never dropped: wgpu's device teardown touches its own thread-locals, which may
-    // already be gone when a thread exits (a panic in debug builds). A pool thread lives
-    // as long as the process; a short-lived thread leaks at most CACHE renderers.
-    static RENDERERS: ManuallyDrop<RefCell<Vec<Cached>>> =
-        const { ManuallyDrop::new(RefCell::new(Vec::new())) };
-}
-
-/// Most renderers a thread keeps.
-const CACHE: usize = 4;
-
-/// Calls `f` with this thread's renderer for `track` (made on first use).
-pub fn with_renderer<T>(
-    track: &Track,
-    camera: &CameraConfig,
-    backend: Backend,
-    f: impl FnOnce(&mut Renderer) -> Result<T>,
-) -> Result<T> {
-    let taken = RENDERERS.with(|c| {
-        let mut v = c.borrow_mut();
-        v.iter()
-            .position(|r| {
-                r.backend == backend
-                    && r.renderer.track_source() == track.source()
-                    && r.renderer.camera() == camera
-            })
-            .map(|i| v.remove(i))
-    });
-    let mut cached = match taken {
-        Some(c) => c,
-        None => Cached {
-            backend,
-            renderer: Renderer::new(track, camera, &SceneConfig::default(), backend)?,
-        },
-    };
-    let out = f(&mut cached.renderer);
-    RENDERERS.with(|c| {
-        let mut v = c.borrow_mut();
-        if v.len() >= CACHE {
-            v.remove(0);
-        }
-        v.push(cached);
-    });
-    out
-}
-
-/// The adapter this process renders with under `backend`.
-pub fn adapter_name(track: &Track, camera: &CameraConfig, backend: Backend) -> Result<String> {
-    with_renderer(track, camera, backend, |r| Ok(r.adapter().to_string()))
-}
 
 /// A loaded track and its name in results.
 pub struct NamedTrack {
@@ -121,54 +58,49 @@ pub fn evaluate(
     iteration: u32,
     progress: &(dyn Fn(u64, u64) + Sync),
 ) -> Result<Vec<Evaluated>> {
-    let runs = cfg.evaluation.runs;
-    let jobs: Vec<(usize, u32, bool)> = (0..tracks.len())
+    let names: Vec<(&str, &Track)> = tracks.iter().map(|t| (t.stem.as_str(), &t.track)).collect();
+    let variants = if cfg.evaluation.takeovers { 2 } else { 1 };
+    let outcomes: Vec<(RunRecord, Option<Takeovers>)> = run_round(
+        &names,
+        cfg.evaluation.runs,
+        variants,
+        cfg.seed,
+        Some((&cfg.camera, cfg.backend)),
+        progress,
+        |job, renderer| {
+            let renderer = renderer.expect("the camera is on");
+            if job.variant == 1 {
+                let mut at = Vec::new();
+                let run = drive_supervised(
+                    job.track,
+                    &cfg.sim,
+                    job.seed,
+                    renderer,
+                    &mut PolicyDriver::new(net),
+                    &cfg.safety,
+                    cfg.collection.safety.evaluation_criterion(),
+                    |obs, _, s| {
+                        if s.verdict.takeover.is_some() {
+                            at.push(obs.frenet.s);
+                        }
+                        Ok(true)
+                    },
+                )?;
+                Ok((run.record, Some((run.takeovers, at))))
+            } else {
+                let rec = drive_policy(job.track, &cfg.sim, job.seed, renderer, net)?;
+                Ok((rec, None))
+            }
+        },
+    )?;
+    let jobs: Vec<(usize, u32)> = (0..tracks.len())
         .flat_map(|t| {
-            (1..=runs).flat_map(move |r| {
-                std::iter::once((t, r, false))
-                    .chain(cfg.evaluation.takeovers.then_some((t, r, true)))
-            })
+            (1..=cfg.evaluation.runs).flat_map(move |r| (0..variants).map(move |_| (t, r)))
         })
         .collect();
-    let total = jobs.len() as u64;
-    let done = std::sync::atomic::AtomicU64::new(0);
-    let outcomes: Vec<(RunRecord, Option<Takeovers>)> = jobs
-        .par_iter()
-        .map(|&(t, r, supervised)| {
-            let nt = &tracks[t];
-            let run_seed = seed::run_seed(cfg.seed, &nt.stem, r);
-            let out = with_renderer(&nt.track, &cfg.camera, cfg.backend, |renderer| {
-                if supervised {
-                    let mut at = Vec::new();
-                    let run = drive_supervised(
-                        &nt.track,
-                        &cfg.sim,
-                        run_seed,
-                        renderer,
-                        &mut PolicyDriver::new(net),
-                        &cfg.safety,
-                        cfg.collection.safety.evaluation_criterion(),
-                        |obs, _, s| {
-                            if s.verdict.takeover.is_some() {
-                                at.push(obs.frenet.s);
-                            }
-                            Ok(true)
-                        },
-                    )?;
-                    Ok((run.record, Some((run.takeovers, at))))
-                } else {
-                    let rec = drive_policy(&nt.track, &cfg.sim, run_seed, renderer, net)?;
-                    Ok((rec, None))
-                }
-            })?;
-            let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-            progress(n, total);
-            Ok(out)
-        })
-        .collect::<Result<_>>()?;
     let mut out = Vec::new();
     let mut it = jobs.iter().zip(outcomes);
-    while let Some((&(t, r, _), (record, _))) = it.next() {
+    while let Some((&(t, r), (record, _))) = it.next() {
         let takeovers = if cfg.evaluation.takeovers {
             it.next().and_then(|(_, (_, k))| k)
         } else {
