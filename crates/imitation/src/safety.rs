@@ -154,8 +154,8 @@ impl Default for SafetyConfig {
 
 impl SafetyConfig {
     /// Checks ranges.
-    pub fn validate(&self) -> Result<(), crate::experiment::config::ConfigIssue> {
-        use crate::experiment::config::issue;
+    pub fn validate(&self) -> Result<(), crate::experiment::validate::ConfigIssue> {
+        use crate::experiment::validate::issue;
         let pos = |name: &str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(())

@@ -17,6 +17,7 @@ pub mod layout;
 pub mod results;
 pub mod runner;
 pub mod split;
+pub mod validate;
 pub mod workers;
 
 pub use config::{Algorithm, Coverage, ExperimentConfig, PRESETS, SafetyMode};
@@ -24,3 +25,4 @@ pub use layout::{ExperimentDir, StageDir};
 pub use results::{AlgorithmState, IterationResult, Phase, Results, RunResult, Timing};
 pub use runner::{Mode, Progress, RESULTS_FORMAT, RunOptions, Stage, run_experiment};
 pub use split::Split;
+pub use validate::ConfigIssue;
