@@ -31,6 +31,9 @@ pub struct PredictArgs {
     pub batch: usize,
 }
 
+/// The prediction CSV's header row.
+const PREDICT_HEADER: &str = "index,label,prediction,iteration,track,run,decision,s_m,lateral_m,heading_error_rad,driver,safe\n";
+
 /// `lanekeep predict`.
 pub fn run(args: &PredictArgs) -> Result<()> {
     let (weights, meta) = (
@@ -42,6 +45,9 @@ pub fn run(args: &PredictArgs) -> Result<()> {
         &[args.dataset.as_path(), &weights, &meta],
         "output",
     )?;
+    lanekeep_imitation::check_replaceable(&args.out, "prediction CSV", |head| {
+        head.starts_with(PREDICT_HEADER)
+    })?;
     if args.batch == 0 {
         anyhow::bail!("--batch must be at least 1");
     }
@@ -51,9 +57,7 @@ pub fn run(args: &PredictArgs) -> Result<()> {
     lanekeep_policy::check_input_size(m.frame.width, m.frame.height)
         .map_err(|e| anyhow::anyhow!("{}: {e}", args.dataset.display()))?;
     let frames = ds.all_frames()?;
-    let mut text = String::from(
-        "index,label,prediction,iteration,track,run,decision,s_m,lateral_m,heading_error_rad,driver,safe\n",
-    );
+    let mut text = String::from(PREDICT_HEADER);
     let samples = ds.samples();
     for (b, chunk) in frames.chunks(args.batch * FRAME_BYTES).enumerate() {
         let pred = ck.net.predict(chunk)?;

@@ -37,6 +37,21 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     for ext in ["safetensors", "json", "train.json", "lock"] {
         lanekeep_imitation::check_apart(&args.out.with_extension(ext), &inputs, "model")?;
     }
+    // A model is replaced only where one of ours is: never someone's file of that name.
+    let is_checkpoint = |head: &str| head.contains("\"format\": \"lanekeep-policy\"");
+    let meta = args.out.with_extension("json");
+    lanekeep_imitation::check_replaceable(&meta, "checkpoint", is_checkpoint)?;
+    for ext in ["safetensors", "train.json"] {
+        let p = args.out.with_extension(ext);
+        if p.exists() && !meta.exists() {
+            lanekeep_imitation::check_replaceable(&p, "checkpoint", |_| false)?;
+        }
+    }
+    lanekeep_imitation::check_replaceable(
+        &args.out.with_extension("train.json"),
+        "training report",
+        |head| head.contains("\"train_mse\""),
+    )?;
     if let Some(dir) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
         crate::output::ensure_dir(dir)?;
     }

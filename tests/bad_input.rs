@@ -122,8 +122,62 @@ fn no_command_overwrites_files_it_did_not_write() {
     assert!(e.contains("lanekeep drive"), "{e}");
     let ds = dir.join("ds");
     record(&ds, "4");
-    let e = fails(&["dataset", "export", ds.to_str().unwrap(), "--out", dr]);
+    let d = ds.to_str().unwrap();
+    let e = fails(&["dataset", "export", d, "--out", dr]);
     assert!(e.contains("did not write"), "{e}");
+    // Single files: a model or a prediction CSV replaces only one of lanekeep's own.
+    std::fs::write(dir.join("notes.json"), "{\"my\": \"notes\"}").unwrap();
+    let notes = dir.join("notes");
+    let e = fails(&[
+        "train",
+        "--dataset",
+        d,
+        "--epochs",
+        "1",
+        "--out",
+        notes.to_str().unwrap(),
+    ]);
+    assert!(
+        e.contains("notes.json") && e.contains("not a checkpoint that lanekeep wrote"),
+        "{e}"
+    );
+    assert_eq!(
+        std::fs::read(dir.join("notes.json")).unwrap(),
+        b"{\"my\": \"notes\"}"
+    );
+    assert!(!dir.join("notes.safetensors").exists());
+    let model = dir.join("model");
+    let m = model.to_str().unwrap();
+    ok(&["train", "--dataset", d, "--epochs", "1", "--out", m]);
+    ok(&["train", "--dataset", d, "--epochs", "1", "--out", m]);
+    let csv = dir.join("mine.csv");
+    std::fs::write(&csv, "a,b\n1,2\n").unwrap();
+    let c = csv.to_str().unwrap();
+    let e = fails(&["predict", "--model", m, "--dataset", d, "--out", c]);
+    assert!(
+        e.contains("not a prediction CSV that lanekeep wrote"),
+        "{e}"
+    );
+    assert_eq!(std::fs::read(&csv).unwrap(), b"a,b\n1,2\n");
+    let p = dir.join("p.csv");
+    ok(&[
+        "predict",
+        "--model",
+        m,
+        "--dataset",
+        d,
+        "--out",
+        p.to_str().unwrap(),
+    ]);
+    ok(&[
+        "predict",
+        "--model",
+        m,
+        "--dataset",
+        d,
+        "--out",
+        p.to_str().unwrap(),
+    ]);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

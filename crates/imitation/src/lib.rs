@@ -39,7 +39,7 @@ pub use dataset::{Controller, Dataset, DatasetWriter, FrameShape, Manifest, Samp
 pub use error::{ImitationError, Result};
 pub use fsutil::{MAX_CONFIG_BYTES, MAX_STATE_BYTES, read_text};
 pub use lock::{LOCK_FILE, OutputLock};
-pub use paths::{check_apart, is_empty_folder, resolve};
+pub use paths::{check_apart, check_replaceable, is_empty_folder, resolve};
 pub use phase2::{Perturbed, Stretch, curvature_near, similar_stretches};
 pub use record::{RecordPlan, RecordSummary, record_expert};
 pub use round::{RoundRun, run_round};

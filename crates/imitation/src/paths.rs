@@ -72,6 +72,33 @@ pub fn check_apart(output: &Path, inputs: &[&Path], what: &str) -> Result<()> {
     Ok(())
 }
 
+/// Refuses to replace `path` when it exists and is not recognisably what this command
+/// writes (`ours` looks at its first 4 KiB as text): a file of the same name that someone
+/// else made is never overwritten. `what` names the kind of file in the error.
+pub fn check_replaceable(path: &Path, what: &str, ours: impl Fn(&str) -> bool) -> Result<()> {
+    use std::io::Read;
+    let Ok(file) = std::fs::File::open(path) else {
+        return Ok(());
+    };
+    let mut head = Vec::new();
+    file.take(4096)
+        .read_to_end(&mut head)
+        .map_err(|source| ImitationError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    if ours(&String::from_utf8_lossy(&head)) {
+        return Ok(());
+    }
+    Err(ImitationError::Refused {
+        path: path.to_path_buf(),
+        reason: format!(
+            "exists and is not a {what} that lanekeep wrote; remove it or choose another name \
+             (nothing was written)"
+        ),
+    })
+}
+
 /// Whether `dir` is absent or holds nothing but lanekeep's lock file.
 pub fn is_empty_folder(dir: &Path) -> Result<bool> {
     match std::fs::read_dir(dir) {
