@@ -66,10 +66,8 @@ impl CameraConfig {
             path: path.to_path_buf(),
             reason,
         };
-        let text = lanekeep_track::read_capped(path, MAX_CONFIG_BYTES)
-            .map_err(|e| file(format!("cannot read camera config: {e}")))?;
-        let cam: CameraConfig = toml::from_str(&text)
-            .map_err(|e| file(format!("not a camera config: {}", e.to_string().trim_end())))?;
+        let cam: CameraConfig =
+            lanekeep_track::read_toml(path, MAX_CONFIG_BYTES, "camera config").map_err(file)?;
         cam.validate().map_err(|e| file(e.to_string()))?;
         Ok(cam)
     }

@@ -136,10 +136,8 @@ impl SimConfig {
             path: path.to_path_buf(),
             reason,
         };
-        let text = lanekeep_track::read_capped(path, MAX_CONFIG_BYTES)
-            .map_err(|e| file(format!("cannot read sim config: {e}")))?;
-        let cfg: SimConfig = toml::from_str(&text)
-            .map_err(|e| file(format!("not a sim config: {}", e.to_string().trim_end())))?;
+        let cfg: SimConfig =
+            lanekeep_track::read_toml(path, MAX_CONFIG_BYTES, "sim config").map_err(file)?;
         cfg.validate().map_err(|e| file(e.to_string()))?;
         Ok(cfg)
     }

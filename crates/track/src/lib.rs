@@ -58,5 +58,5 @@ pub use format::{
 };
 pub use frenet::{Frenet, Projector};
 pub use geometry::{CurvePoint, wrap_angle};
-pub use read::read_capped;
+pub use read::{read_capped, read_toml};
 pub use track::{DEFAULT_SAMPLE_SPACING_M, Limits, PlacedElement, Sample, Track};

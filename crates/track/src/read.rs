@@ -31,6 +31,18 @@ pub fn read_capped(path: &Path, max_bytes: u64) -> std::io::Result<String> {
     })
 }
 
+/// Reads `path` (at most `max_bytes`) as TOML into `T`, absent keys taking `T`'s defaults
+/// where it has them. The error is the reason alone, for the caller's error type, which
+/// names the file: `what` says what the file should have been ("sim config").
+pub fn read_toml<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    max_bytes: u64,
+    what: &str,
+) -> Result<T, String> {
+    let text = read_capped(path, max_bytes).map_err(|e| format!("cannot read {what}: {e}"))?;
+    toml::from_str(&text).map_err(|e| format!("not a {what}: {}", e.to_string().trim_end()))
+}
+
 fn too_large(max_bytes: u64) -> std::io::Error {
     std::io::Error::new(
         std::io::ErrorKind::InvalidData,
