@@ -38,7 +38,7 @@ pub use classifier::{SafetyClassifier, safety_targets, train_classifier};
 pub use dataset::{Controller, Dataset, DatasetWriter, FrameShape, Manifest, SampleMeta};
 pub use error::{ImitationError, Result};
 pub use fsutil::{MAX_CONFIG_BYTES, MAX_STATE_BYTES, read_text};
-pub use lock::{LOCK_FILE, OutputLock};
+pub use lock::{LOCK_FILE, OutputLock, Turn, is_held, wait_turn};
 pub use paths::{check_apart, check_replaceable, is_empty_folder, resolve};
 pub use phase2::{Perturbed, Stretch, curvature_near, similar_stretches};
 pub use record::{RecordPlan, RecordSummary, record_expert};

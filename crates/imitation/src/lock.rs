@@ -55,6 +55,43 @@ impl OutputLock {
         Self::folder(dir, what)
     }
 
+    /// Shares the folder `dir` with other part writers (a sweep's jobs, each running one
+    /// part of an experiment under its own lock, see [`OutputLock::beside`]): refused
+    /// while a whole-folder writer ([`OutputLock::folder`]) holds it, and keeps one from
+    /// starting until every sharer has ended. The lock file's text is left as it is.
+    pub fn folder_shared(dir: &Path, what: &str) -> Result<Self> {
+        let lock = dir.join(LOCK_FILE);
+        let io = |source| ImitationError::Io {
+            path: lock.clone(),
+            source,
+        };
+        let file = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&lock)
+            .map_err(io)?;
+        match file.try_lock_shared() {
+            Ok(()) => Ok(Self { file, path: lock }),
+            Err(TryLockError::WouldBlock) => {
+                let holder = std::fs::read_to_string(&lock).unwrap_or_default();
+                Err(ImitationError::Refused {
+                    path: dir.to_path_buf(),
+                    reason: format!(
+                        "in use by another writer ({}), so {what} cannot start; wait for it \
+                         to end",
+                        match holder.trim() {
+                            "" => "a process that has not said which",
+                            h => h,
+                        }
+                    ),
+                })
+            }
+            Err(TryLockError::Error(e)) => Err(io(e)),
+        }
+    }
+
     /// Locks the output `path` (a file, or files sharing its stem) through `path.lock`
     /// beside it.
     pub fn beside(path: &Path, what: &str) -> Result<Self> {
@@ -120,6 +157,50 @@ impl OutputLock {
     /// The lock file.
     pub fn path(&self) -> &Path {
         &self.path
+    }
+}
+
+/// Whether some process holds the lock file `lock` exclusively now (a job that runs).
+/// A missing file is not held.
+pub fn is_held(lock: &Path) -> bool {
+    let Ok(file) = OpenOptions::new().read(true).write(true).open(lock) else {
+        return false;
+    };
+    match file.try_lock_shared() {
+        Ok(()) => {
+            let _ = file.unlock();
+            false
+        }
+        Err(TryLockError::WouldBlock) => true,
+        Err(TryLockError::Error(_)) => false,
+    }
+}
+
+/// A short exclusive turn on `lock` (created if missing), waited for: writers of one
+/// shared file (an experiment's results.json, written by several jobs) take turns.
+pub fn wait_turn(lock: &Path) -> Result<Turn> {
+    let io = |source| ImitationError::Io {
+        path: lock.to_path_buf(),
+        source,
+    };
+    let file = OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(lock)
+        .map_err(io)?;
+    file.lock().map_err(io)?;
+    Ok(Turn(file))
+}
+
+/// A turn from [`wait_turn`], ended on drop.
+#[derive(Debug)]
+pub struct Turn(File);
+
+impl Drop for Turn {
+    fn drop(&mut self) {
+        let _ = self.0.unlock();
     }
 }
 

@@ -8,7 +8,7 @@ use lanekeep_imitation::Dataset;
 use lanekeep_imitation::experiment::collect::collect;
 use lanekeep_imitation::experiment::workers::NamedTrack;
 use lanekeep_imitation::experiment::{
-    Algorithm, ExperimentConfig, ExperimentDir, Mode, Phase, Results, RunOptions, RunResult,
+    Algorithm, ExperimentConfig, ExperimentDir, Mode, Part, Phase, Results, RunOptions, RunResult,
     run_experiment,
 };
 use lanekeep_imitation::{DatasetWriter, FrameShape};
@@ -48,6 +48,7 @@ fn quiet() -> RunOptions<'static> {
     RunOptions {
         progress: &|_| {},
         stop_after: None,
+        part: Part::All,
     }
 }
 
@@ -158,6 +159,7 @@ fn every_algorithm_iterates_never_on_the_test_track_and_resume_equals_uninterrup
     let once = RunOptions {
         progress: &|_| {},
         stop_after: Some(1),
+        part: Part::All,
     };
     let partial = run_experiment(&killed, &cfg, Mode::Fresh, &once).unwrap();
     assert!(partial.iterations.iter().all(|i| i.iteration == 1));

@@ -490,6 +490,35 @@ impl ExperimentConfig {
         v
     }
 
+    /// What the base model depends on: the config without the fields that only the
+    /// algorithms' iterations read (the name, the iteration limit and stopping rule,
+    /// collection's budget and phase two, aggregation, EWC's lambda and online decay,
+    /// rehearsal, DAgger). Experiments with equal keys build the same base model, bit for
+    /// bit, so a sweep builds it once for all of them. `base.rs` is what this must match:
+    /// a field it reads must stay in the key.
+    pub fn base_key(&self) -> serde_json::Value {
+        let mut v = serde_json::to_value(self).unwrap_or(serde_json::Value::Null);
+        if let Some(o) = v.as_object_mut() {
+            for k in [
+                "name",
+                "iterations",
+                "stop_when_all_finished",
+                "aggregate",
+                "rehearsal",
+                "dagger",
+            ] {
+                o.remove(k);
+            }
+            if let Some(c) = o.get_mut("collection").and_then(|c| c.as_object_mut()) {
+                c.retain(|k, _| k == "safety" || k == "classifier_threshold");
+            }
+            if let Some(e) = o.get_mut("ewc").and_then(|e| e.as_object_mut()) {
+                e.retain(|k, _| k == "fisher" || k == "fisher_samples");
+            }
+        }
+        v
+    }
+
     /// The resolved config as TOML (what is saved beside the results).
     pub fn to_toml(&self) -> String {
         toml::to_string(self).unwrap_or_else(|e| format!("# cannot serialise the config: {e}\n"))

@@ -2,7 +2,11 @@
 //! [`ExperimentDir`], the report reads through it, and nothing else spells a path.
 //!
 //! ```text
-//! .lanekeep.lock               held by the one process writing the folder
+//! .lanekeep.lock               held by the one process writing the folder, or shared by
+//!                              a sweep's jobs, each running one part under its own lock:
+//! base.lock                    the job building the base model
+//! algorithms/<name>.lock       the job running that algorithm
+//! results.json.lock            writers of results.json take turns through it
 //! config.toml                  the resolved config (track paths absolute)
 //! identity.json                that config and the program's version, checked on resume
 //! results.json                 every run and iteration so far (rewritten after each)
@@ -48,6 +52,24 @@ impl<'a> ExperimentDir<'a> {
     /// `results.json`.
     pub fn results(self) -> PathBuf {
         self.0.join("results.json")
+    }
+
+    /// `results.json.lock`: writers of results.json take turns through it.
+    pub fn results_lock(self) -> PathBuf {
+        self.0.join("results.json.lock")
+    }
+
+    /// `base.lock`: held by the process building the base model as a part of its own.
+    pub fn base_lock(self) -> PathBuf {
+        self.0.join("base.lock")
+    }
+
+    /// `algorithms/<name>.lock`: held by the process running algorithm `a` as a part
+    /// of its own.
+    pub fn algorithm_lock(self, a: Algorithm) -> PathBuf {
+        self.0
+            .join("algorithms")
+            .join(format!("{}.lock", a.as_str()))
     }
 
     /// `log.txt`.

@@ -23,6 +23,9 @@ pub mod workers;
 pub use config::{Algorithm, Coverage, ExperimentConfig, PRESETS, SafetyMode};
 pub use layout::{ExperimentDir, StageDir};
 pub use results::{AlgorithmState, IterationResult, Phase, Results, RunResult, Timing};
-pub use runner::{Mode, Progress, RESULTS_FORMAT, RunOptions, Stage, run_experiment};
+pub use runner::{
+    Mode, Part, Progress, RESULTS_FORMAT, RunOptions, Stage, load_tracks, plan_experiment,
+    run_experiment,
+};
 pub use split::Split;
 pub use validate::ConfigIssue;

@@ -178,6 +178,33 @@ pub struct RunOptions<'a> {
     /// Return after this many iterations per algorithm in this call (to test resuming:
     /// the state on disk is then exactly that of a run killed between iterations).
     pub stop_after: Option<u32>,
+    /// Which part of the experiment this call runs.
+    pub part: Part,
+}
+
+/// A part of an experiment, run on its own (a sweep's job): several processes may run
+/// different parts of one folder at the same time, each holding its part's lock, and
+/// the folder ends exactly as if one process had run it all.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Part {
+    /// The base model, then every algorithm: the whole experiment, one writer.
+    #[default]
+    All,
+    /// The base model only.
+    Base,
+    /// One algorithm's iterations; the base model must be complete.
+    Algorithm(Algorithm),
+}
+
+impl Part {
+    /// `"the base model"`, `"algorithm ewc_sd"`.
+    pub fn describe(self) -> String {
+        match self {
+            Part::All => "the whole experiment".into(),
+            Part::Base => "the base model".into(),
+            Part::Algorithm(a) => format!("algorithm {}", a.as_str()),
+        }
+    }
 }
 
 /// Whether to start afresh or continue.
@@ -364,17 +391,29 @@ impl Ctx<'_> {
         self.tracks.iter().filter(|t| t.is_training())
     }
 
-    /// Rewrites results.json from the states so far.
+    /// Rewrites results.json from the states so far: this process's, and the saved
+    /// state of every algorithm another process runs (a sweep's jobs share the folder).
+    /// Writers take turns through `results.json.lock`, each assembling from what is on
+    /// disk, so the last one leaves every algorithm's latest state.
     fn write_results(&self) -> Result<Results> {
         let states = self.states.lock().expect("state lock");
+        let layout = ExperimentDir(self.dir);
+        let _turn = crate::lock::wait_turn(&layout.results_lock())?;
+        let mut all = states.clone();
+        for &a in &self.cfg.algorithms {
+            let path = layout.algorithm_state(a);
+            if !all.contains_key(&a) && path.is_file() {
+                all.insert(a, read_json(&path)?);
+            }
+        }
         let r = assemble(
             self.cfg,
             &self.adapter,
             &self.tracks,
             Some(&self.base),
-            &states,
+            &all,
         );
-        write_json_atomic(&ExperimentDir(self.dir).results(), &r)?;
+        write_json_atomic(&layout.results(), &r)?;
         Ok(r)
     }
 }
@@ -427,56 +466,9 @@ fn assemble(
     }
 }
 
-/// Runs (or, with [`Mode::Resume`], continues) the experiment `cfg` in `dir`.
-pub fn run_experiment(
-    dir: &Path,
-    cfg: &ExperimentConfig,
-    mode: Mode,
-    opts: &RunOptions<'_>,
-) -> Result<Results> {
-    cfg.validate()
-        .map_err(|issue| issue.at(&ExperimentDir(dir).config()))?;
-    if mode == Mode::Fresh {
-        let tracks = cfg.track_paths();
-        let inputs: Vec<&Path> = tracks.iter().map(|p| p.as_path()).collect();
-        crate::paths::check_apart(dir, &inputs, "experiment folder")?;
-    }
-    // One writer per folder, from before anything in it is read or removed to the end.
-    let _lock = OutputLock::folder(
-        dir,
-        match mode {
-            Mode::Fresh => "lanekeep experiment",
-            Mode::Resume => "lanekeep experiment --resume",
-        },
-    )?;
-    // Everything that can refuse the start is checked before anything is written, so a
-    // failed start leaves the folder as it was.
-    match mode {
-        Mode::Fresh => {
-            let used = std::fs::read_dir(dir)
-                .map_err(io(dir))?
-                .filter_map(|e| e.ok())
-                .any(|e| e.file_name() != LOCK_FILE);
-            if used {
-                return Err(ImitationError::Refused {
-                    path: dir.to_path_buf(),
-                    reason: format!(
-                        "is not empty: continue it with --resume {}, or choose another folder",
-                        dir.display()
-                    ),
-                });
-            }
-        }
-        Mode::Resume => {
-            if !ExperimentDir(dir).config().is_file() {
-                return Err(ImitationError::Refused {
-                    path: dir.to_path_buf(),
-                    reason: "holds no experiment (no config.toml) to resume".into(),
-                });
-            }
-            check_identity(dir, cfg)?;
-        }
-    }
+/// Loads the config's tracks (training, test, extra) and refuses a training track that
+/// is the test track's road under another name: data is never collected on it.
+pub fn load_tracks(cfg: &ExperimentConfig) -> Result<Vec<NamedTrack>> {
     let test_path = cfg.tracks.test.clone();
     let n_main = cfg.tracks.train.len() + 1;
     let tracks = cfg
@@ -511,6 +503,135 @@ pub fn run_experiment(
             });
         }
     }
+    Ok(tracks)
+}
+
+/// Writes a new experiment folder `dir` for `cfg` without running anything: its
+/// config.toml and identity.json, checked as `run_experiment` checks a fresh start. The
+/// folder is then an experiment to resume, whole or by parts (a sweep's cells).
+pub fn plan_experiment(dir: &Path, cfg: &ExperimentConfig) -> Result<()> {
+    cfg.validate()
+        .map_err(|issue| issue.at(&ExperimentDir(dir).config()))?;
+    let tracks = cfg.track_paths();
+    let inputs: Vec<&Path> = tracks.iter().map(|p| p.as_path()).collect();
+    crate::paths::check_apart(dir, &inputs, "experiment folder")?;
+    let _lock = OutputLock::folder(dir, "lanekeep sweep plan")?;
+    if !crate::paths::is_empty_folder(dir)? {
+        return Err(ImitationError::Refused {
+            path: dir.to_path_buf(),
+            reason: "is not empty: an experiment is planned into a new folder".into(),
+        });
+    }
+    load_tracks(cfg)?;
+    write_atomic(&ExperimentDir(dir).config(), cfg.to_toml().as_bytes())?;
+    write_json_atomic(&ExperimentDir(dir).identity(), &Identity::of(cfg))?;
+    Ok(())
+}
+
+/// Runs (or, with [`Mode::Resume`], continues) the experiment `cfg` in `dir`.
+pub fn run_experiment(
+    dir: &Path,
+    cfg: &ExperimentConfig,
+    mode: Mode,
+    opts: &RunOptions<'_>,
+) -> Result<Results> {
+    cfg.validate()
+        .map_err(|issue| issue.at(&ExperimentDir(dir).config()))?;
+    if mode == Mode::Fresh {
+        let tracks = cfg.track_paths();
+        let inputs: Vec<&Path> = tracks.iter().map(|p| p.as_path()).collect();
+        crate::paths::check_apart(dir, &inputs, "experiment folder")?;
+    }
+    // One writer per folder, from before anything in it is read or removed to the end;
+    // or one writer per part, the folder shared by the parts' writers.
+    let part = opts.part;
+    if part != Part::All && mode == Mode::Fresh {
+        return Err(ImitationError::Refused {
+            path: dir.to_path_buf(),
+            reason: format!(
+                "{} can only run in a folder planned for it (config.toml and {IDENTITY} \
+                 written first)",
+                part.describe()
+            ),
+        });
+    }
+    let layout = ExperimentDir(dir);
+    let (_folder, _part) = match part {
+        Part::All => (
+            OutputLock::folder(
+                dir,
+                match mode {
+                    Mode::Fresh => "lanekeep experiment",
+                    Mode::Resume => "lanekeep experiment --resume",
+                },
+            )?,
+            None,
+        ),
+        Part::Base | Part::Algorithm(_) => {
+            let what = format!("lanekeep sweep job: {}", part.describe());
+            let folder = OutputLock::folder_shared(dir, &what)?;
+            let target = match part {
+                Part::Algorithm(a) => layout.algorithm(a),
+                _ => layout.base(),
+            };
+            if let Some(parent) = target.parent() {
+                std::fs::create_dir_all(parent).map_err(io(parent))?;
+            }
+            (folder, Some(OutputLock::beside(&target, &what)?))
+        }
+    };
+    // Everything that can refuse the start is checked before anything is written, so a
+    // failed start leaves the folder as it was.
+    match mode {
+        Mode::Fresh => {
+            let used = std::fs::read_dir(dir)
+                .map_err(io(dir))?
+                .filter_map(|e| e.ok())
+                .any(|e| e.file_name() != LOCK_FILE);
+            if used {
+                return Err(ImitationError::Refused {
+                    path: dir.to_path_buf(),
+                    reason: format!(
+                        "is not empty: continue it with --resume {}, or choose another folder",
+                        dir.display()
+                    ),
+                });
+            }
+        }
+        Mode::Resume => {
+            if !ExperimentDir(dir).config().is_file() {
+                return Err(ImitationError::Refused {
+                    path: dir.to_path_buf(),
+                    reason: "holds no experiment (no config.toml) to resume".into(),
+                });
+            }
+            check_identity(dir, cfg)?;
+        }
+    }
+    if let Part::Algorithm(a) = part
+        && !cfg.algorithms.contains(&a)
+    {
+        return Err(ImitationError::Invalid {
+            path: layout.config(),
+            field: "algorithms".into(),
+            reason: format!(
+                "does not list {}, which this job was asked to run",
+                a.as_str()
+            ),
+        });
+    }
+    if let Part::Algorithm(a) = part
+        && !layout.base_state().is_file()
+    {
+        return Err(ImitationError::Refused {
+            path: layout.base(),
+            reason: format!(
+                "is not complete, and {} starts from it: build the base model first",
+                a.as_str()
+            ),
+        });
+    }
+    let tracks = load_tracks(cfg)?;
     let adapter = adapter_name(&tracks[0].track, &cfg.camera, cfg.backend)?;
     if mode == Mode::Fresh {
         write_atomic(&ExperimentDir(dir).config(), cfg.to_toml().as_bytes())?;
@@ -539,8 +660,12 @@ pub fn run_experiment(
     };
     ctx.base = ensure_base(&ctx)?;
     ctx.write_results()?;
-    let outcomes: Vec<Result<()>> = cfg
-        .algorithms
+    let algorithms: Vec<Algorithm> = match part {
+        Part::All => cfg.algorithms.clone(),
+        Part::Base => Vec::new(),
+        Part::Algorithm(a) => vec![a],
+    };
+    let outcomes: Vec<Result<()>> = algorithms
         .par_iter()
         .map(|&a| run_algorithm(&ctx, a))
         .collect();
