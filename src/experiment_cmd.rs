@@ -128,6 +128,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     let opts = RunOptions {
         progress: &progress,
         stop_after: args.stop_after,
+        part: lanekeep_imitation::experiment::Part::All,
     };
     let t0 = std::time::Instant::now();
     let results = run_experiment(&dir, &cfg, mode, &opts)

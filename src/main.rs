@@ -12,6 +12,7 @@ mod output;
 mod predict_cmd;
 mod record_cmd;
 mod render_cmd;
+mod sweep_cmd;
 mod track_cmd;
 mod train_cmd;
 
@@ -55,6 +56,16 @@ enum Command {
     /// maps) and writes DIR/report/. Works on a finished or a partial experiment: the
     /// iterations an algorithm did not run are N/A.
     Report(experiment_cmd::ReportArgs),
+    /// Sweeps: an experiment over seeds and settings, run here or on a Slurm cluster, with
+    /// statistics over seeds (intervals, the thesis's claims with verdicts, sensitivity).
+    ///
+    /// `plan` resolves a sweep file into a folder of ordinary experiment folders (one per
+    /// variant and seed) and jobs (one per shared base model, one per cell and
+    /// algorithm); `run` runs them here, `submit --slurm` as sbatch job arrays; `status`
+    /// shows each job's state; `report` writes the statistics. A cell's results are the
+    /// same bit for bit wherever and however its jobs ran.
+    #[command(subcommand)]
+    Sweep(sweep_cmd::SweepCommand),
     /// Drive tracks with a driver and report distance driven per run (the thesis's table).
     Drive(drive::DriveArgs),
     /// Render the car camera at a point of a track: the 800x600 frame and the 200x66 model input.
@@ -159,7 +170,10 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     if matches!(
         cli.command,
-        Command::Experiment(_) | Command::Drive(_) | Command::Bench(BenchCommand::Loop(_))
+        Command::Experiment(_)
+            | Command::Drive(_)
+            | Command::Bench(BenchCommand::Loop(_))
+            | Command::Sweep(sweep_cmd::SweepCommand::Run(_) | sweep_cmd::SweepCommand::Job(_))
     ) {
         rasterize_in_the_calling_thread();
     }
@@ -177,6 +191,7 @@ fn main() -> ExitCode {
         Command::Drive(args) => drive::run(&args),
         Command::Experiment(args) => experiment_cmd::run(&args),
         Command::Report(args) => experiment_cmd::report(&args),
+        Command::Sweep(cmd) => sweep_cmd::run(&cmd),
         Command::Bench(BenchCommand::Sim(args)) => bench::sim(&args),
         Command::Bench(BenchCommand::Render(args)) => bench::render(&args),
         Command::Bench(BenchCommand::Policy(args)) => bench::policy(&args),

@@ -32,6 +32,9 @@ pub enum ReportError {
     /// An experiment file (a trajectory, the config) is missing or malformed.
     #[error(transparent)]
     Experiment(#[from] lanekeep_imitation::ImitationError),
+    /// A sweep's plan is missing or malformed.
+    #[error(transparent)]
+    Sweep(#[from] lanekeep_sweep::SweepError),
     /// The output name has an extension we cannot write.
     #[error("{path}: unsupported image format (use .png or .svg)")]
     Format {

@@ -108,6 +108,7 @@ pub fn figure_panels(r: &Results) -> (Panel, Vec<Panel>) {
         series: completion(r)
             .into_iter()
             .map(|(a, pts)| Series {
+                band: Vec::new(),
                 label: a.label().into(),
                 points: pts.into_iter().map(|(i, v)| (f64::from(i), v)).collect(),
             })
@@ -117,6 +118,7 @@ pub fn figure_panels(r: &Results) -> (Panel, Vec<Panel>) {
         r.algorithms
             .iter()
             .map(|&a| Series {
+                band: Vec::new(),
                 label: a.label().into(),
                 points: r
                     .iterations

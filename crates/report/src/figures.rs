@@ -16,6 +16,8 @@ pub struct Series {
     pub label: String,
     /// (x, y) points, x ascending.
     pub points: Vec<(f64, f64)>,
+    /// An interval around the line: (x, low, high), x ascending; empty for none.
+    pub band: Vec<(f64, f64, f64)>,
 }
 
 /// A chart panel.
@@ -66,7 +68,12 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, panels: &[Panel]) -> 
             let m = p
                 .series
                 .iter()
-                .flat_map(|s| s.points.iter().map(|q| q.1))
+                .flat_map(|s| {
+                    s.points
+                        .iter()
+                        .map(|q| q.1)
+                        .chain(s.band.iter().map(|b| b.2))
+                })
                 .filter(|v| v.is_finite())
                 .fold(0.0f64, f64::max);
             (0.0, if m > 0.0 { m * 1.1 } else { 1.0 })
@@ -96,6 +103,12 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, panels: &[Panel]) -> 
             // Offset overlapping markers slightly so every algorithm stays visible.
             let dx = (k as f64 - p.series.len() as f64 / 2.0) * 0.03;
             let pts: Vec<(f64, f64)> = s.points.iter().map(|&(x, y)| (x + dx, y)).collect();
+            if s.band.len() > 1 {
+                let mut outline: Vec<(f64, f64)> =
+                    s.band.iter().map(|&(x, lo, _)| (x + dx, lo)).collect();
+                outline.extend(s.band.iter().rev().map(|&(x, _, hi)| (x + dx, hi)));
+                chart.draw_series(std::iter::once(Polygon::new(outline, c.mix(0.15).filled())))?;
+            }
             chart
                 .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))?
                 .label(s.label.clone())

@@ -6,6 +6,8 @@
 //! - [`figures`]: line charts (figure 4.1, the cost plot), PNG or SVG.
 //! - [`experiment`]: `lanekeep report DIR`: all of the above into `DIR/report/`, with
 //!   `summary.md` to open first.
+//! - [`stats`] and [`sweep`]: intervals over seeds, claim verdicts, and `lanekeep sweep
+//!   report DIR`'s statistics over a sweep's cells.
 //! - [`golden`]: comparing distance tables with committed golden files.
 //! - [`thesis`] and [`fidelity`]: the thesis's tables as data, and `fidelity.md`, an
 //!   experiment read against them.
@@ -22,6 +24,8 @@ pub mod figures;
 pub mod fsutil;
 pub mod golden;
 pub mod map;
+pub mod stats;
+pub mod sweep;
 pub mod tables;
 pub mod thesis;
 
@@ -29,3 +33,4 @@ pub use error::{ReportError, Result};
 pub use experiment::{load_results, write_report};
 pub use fsutil::write_atomic;
 pub use map::{MapOptions, MapPath, write_map};
+pub use sweep::{SweepWritten, write_sweep_report};
