@@ -810,10 +810,28 @@ pub fn write_sweep_report(dir: &Path) -> Result<SweepWritten> {
         }
         comp_md.push('\n');
         let panel = Panel {
-            title: if plan.variants.len() > 1 {
-                format!("Test-track completion over seeds: {}", var.label)
-            } else {
-                "Mean test-track completion over seeds, 95 % interval".into()
+            title: {
+                let ns: Vec<usize> = c
+                    .iter()
+                    .flat_map(|(_, p)| p.iter().map(|q| q.1.n))
+                    .collect();
+                let (lo, hi) = (
+                    ns.iter().copied().min().unwrap_or(0),
+                    ns.iter().copied().max().unwrap_or(0),
+                );
+                let seeds = if lo == hi {
+                    format!("{hi} seeds")
+                } else {
+                    format!("{lo}-{hi} seeds")
+                };
+                if plan.variants.len() > 1 {
+                    format!(
+                        "Test-track completion, {}: mean, 95 % interval, {seeds}",
+                        var.label
+                    )
+                } else {
+                    format!("Mean test-track completion, 95 % interval over {seeds}")
+                }
             },
             x_label: "iteration (0: base model)".into(),
             y_label: "test track completed (%), mean over seeds".into(),

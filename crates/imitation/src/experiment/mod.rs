@@ -22,7 +22,7 @@ pub mod workers;
 
 pub use config::{Algorithm, Coverage, ExperimentConfig, PRESETS, SafetyMode};
 pub use layout::{ExperimentDir, StageDir};
-pub use results::{AlgorithmState, IterationResult, Phase, Results, RunResult, Timing};
+pub use results::{AlgorithmState, BaseResult, IterationResult, Phase, Results, RunResult, Timing};
 pub use runner::{
     Mode, Part, Progress, RESULTS_FORMAT, RunOptions, Stage, load_tracks, plan_experiment,
     run_experiment,
