@@ -222,7 +222,9 @@ fn submit(a: &SubmitArgs) -> Result<()> {
     };
     let arrays = lanekeep_sweep::submit(&a.dir, &plan, &opts, a.dry_run)?;
     if arrays.is_empty() {
-        return print_out("every job is done: nothing to submit\n");
+        return print_out(
+            "nothing to submit: every job is done, or pending or running in Slurm already\n",
+        );
     }
     let mut s = String::new();
     for arr in &arrays {

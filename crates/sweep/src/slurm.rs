@@ -1,8 +1,10 @@
 //! Slurm: a sweep's jobs as two sbatch job arrays on a shared filesystem. The base jobs
 //! are one array; the algorithm jobs are another that starts once every base task has
 //! succeeded (`--dependency=afterok`). Each array task runs `lanekeep sweep job DIR --job
-//! $SLURM_ARRAY_TASK_ID`, so a task id is a job id. Only jobs not yet done are submitted:
-//! submitting again after a failure (or a timeout, or a preempted node) resumes the rest.
+//! $SLURM_ARRAY_TASK_ID`, so a task id is a job id. Only jobs not yet done, and not
+//! pending or running from an earlier submission (squeue says), are submitted: submitting
+//! again after a failure (or a timeout, or a preempted node) resumes the rest. A failed
+//! base task cancels the algorithm array waiting for it (`--kill-on-invalid-dep=yes`).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -153,10 +155,24 @@ pub fn submit(
     check_value("the sweep folder", &dir.display().to_string())?;
     let sdir = slurm_dir(&dir);
     std::fs::create_dir_all(&sdir).map_err(SweepError::io(&sdir))?;
+    // Tasks of earlier submissions still pending or running are not submitted twice.
+    let in_queue: Vec<usize> = if dry_run {
+        Vec::new()
+    } else {
+        queued(&dir)
+            .unwrap_or_default()
+            .into_iter()
+            .map(|(j, _)| j)
+            .collect()
+    };
     let todo = |base: bool| -> Vec<usize> {
         plan.jobs
             .iter()
-            .filter(|j| matches!(j.kind, JobKind::Base { .. }) == base && !is_done(&dir, plan, j))
+            .filter(|j| {
+                matches!(j.kind, JobKind::Base { .. }) == base
+                    && !is_done(&dir, plan, j)
+                    && !in_queue.contains(&j.id)
+            })
             .map(|j| j.id)
             .collect()
     };
@@ -183,7 +199,10 @@ pub fn submit(
             let mut cmd = Command::new("sbatch");
             cmd.arg("--parsable");
             if let (Some(id), "algorithms") = (&base_id, name) {
+                // A failed base task cancels the array waiting for it (instead of leaving
+                // it pending forever), so that submitting again starts clean.
                 cmd.arg(format!("--dependency=afterok:{id}"));
+                cmd.arg("--kill-on-invalid-dep=yes");
             }
             cmd.arg(&a.path);
             let id = run(&mut cmd)?;
