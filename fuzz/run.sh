@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# Runs every cargo-fuzz target for SECONDS each (default 30): the track, config, dataset
-# manifest and checkpoint parsers. A panic, an abort, a leak of the RSS limit or a single
-# allocation above the malloc limit is a failure; libFuzzer leaves the input that caused
+# Runs every cargo-fuzz target for SECONDS each (default 30): the track, config, sweep,
+# dataset manifest and checkpoint parsers. A panic, an abort, a leak of the RSS limit or a
+# single allocation above the malloc limit is a failure; libFuzzer leaves the input that caused
 # it in fuzz/artifacts/TARGET/ and this script exits non-zero.
 #
 #   fuzz/run.sh            # 30 s per target (what CI runs)
@@ -19,10 +19,11 @@ export RUSTC_BOOTSTRAP=1
 if ! command -v cargo-fuzz >/dev/null; then
   cargo install cargo-fuzz --locked --version 0.13.2
 fi
-targets=(track config manifest checkpoint)
+targets=(track config sweep manifest checkpoint)
 declare -A seeds=(
   [track]="../tracks ../tracks/extrapolation ../tests/fixtures"
   [config]="../assets/experiments"
+  [sweep]="../assets/sweeps"
   [manifest]="seeds/manifest"
   [checkpoint]="seeds/checkpoint"
 )

@@ -58,7 +58,8 @@ impl OutputLock {
     /// Shares the folder `dir` with other part writers (a sweep's jobs, each running one
     /// part of an experiment under its own lock, see [`OutputLock::beside`]): refused
     /// while a whole-folder writer ([`OutputLock::folder`]) holds it, and keeps one from
-    /// starting until every sharer has ended. The lock file's text is left as it is.
+    /// starting until every sharer has ended. The lock file then says that sweep jobs
+    /// share it.
     pub fn folder_shared(dir: &Path, what: &str) -> Result<Self> {
         let lock = dir.join(LOCK_FILE);
         let io = |source| ImitationError::Io {
@@ -73,7 +74,19 @@ impl OutputLock {
             .open(&lock)
             .map_err(io)?;
         match file.try_lock_shared() {
-            Ok(()) => Ok(Self { file, path: lock }),
+            Ok(()) => {
+                // Every sharer writes the same words, so whatever a reader sees says who.
+                let mut file = file;
+                let words = b"lanekeep sweep jobs, each running one part of the experiment\n";
+                let current = std::fs::read(&lock).unwrap_or_default();
+                if current != words {
+                    file.set_len(0).map_err(io)?;
+                    file.seek(SeekFrom::Start(0)).map_err(io)?;
+                    file.write_all(words).map_err(io)?;
+                    file.flush().map_err(io)?;
+                }
+                Ok(Self { file, path: lock })
+            }
             Err(TryLockError::WouldBlock) => {
                 let holder = std::fs::read_to_string(&lock).unwrap_or_default();
                 Err(ImitationError::Refused {
@@ -236,6 +249,54 @@ mod tests {
         assert_eq!(m.path(), dir.join("model.lock"));
         assert!(OutputLock::beside(&model, "train").is_err());
         drop((again, m));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn part_writers_share_a_folder_that_a_whole_writer_holds_alone() {
+        let dir = std::env::temp_dir().join(format!("lanekeep-share-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let a = OutputLock::folder_shared(&dir, "job 1").unwrap();
+        let b = OutputLock::folder_shared(&dir, "job 2").unwrap();
+        let e = OutputLock::folder(&dir, "experiment --resume")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("sweep jobs"), "{e}");
+        // Each part has its own lock; a busy one reads as held.
+        let part = dir.join("base");
+        let p = OutputLock::beside(&part, "job 1").unwrap();
+        assert!(is_held(&dir.join("base.lock")));
+        assert!(OutputLock::beside(&part, "job 3").is_err());
+        drop(p);
+        assert!(!is_held(&dir.join("base.lock")));
+        assert!(!is_held(&dir.join("missing.lock")));
+        drop((a, b));
+        let whole = OutputLock::folder(&dir, "experiment --resume").unwrap();
+        let e = OutputLock::folder_shared(&dir, "job 4")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("experiment --resume") && e.contains("job 4"),
+            "{e}"
+        );
+        drop(whole);
+        // Turns: the second waits for the first.
+        let t = wait_turn(&dir.join("results.json.lock")).unwrap();
+        let waited = std::thread::scope(|s| {
+            let h = s.spawn(|| {
+                let t0 = std::time::Instant::now();
+                drop(wait_turn(&dir.join("results.json.lock")).unwrap());
+                t0.elapsed()
+            });
+            std::thread::sleep(std::time::Duration::from_millis(200));
+            drop(t);
+            h.join().unwrap()
+        });
+        assert!(
+            waited >= std::time::Duration::from_millis(150),
+            "{waited:?}"
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -484,6 +484,7 @@ impl SweepSpec {
 
         let mut labels = Vec::new();
         let mut configs = Vec::new();
+        let mut checked: Vec<Vec<PathBuf>> = Vec::new();
         for v in &variants {
             let label = if v.is_empty() {
                 "default".to_string()
@@ -512,20 +513,23 @@ impl SweepSpec {
                 row.push(cfg);
             }
             // The tracks (and the rule that data never comes from the test track) once per
-            // variant: the seed does not change them.
-            load_tracks(&row[0]).map_err(|e| {
-                invalid(
-                    path,
-                    if v.iter().any(|(f, _)| f.starts_with("tracks"))
-                        || fixed.iter().any(|(f, _)| f.starts_with("tracks"))
-                    {
-                        format!("variant {label}: tracks")
-                    } else {
-                        "tracks".to_string()
-                    },
-                    e.to_string(),
-                )
-            })?;
+            // set of tracks: the seed does not change them, and most axes do not either.
+            let paths = row[0].track_paths();
+            if !checked.contains(&paths) {
+                checked.push(paths);
+                load_tracks(&row[0]).map_err(|e| {
+                    let sets_tracks = v.iter().chain(&fixed).any(|(f, _)| f.starts_with("tracks"));
+                    invalid(
+                        path,
+                        if sets_tracks {
+                            format!("variant {label}: tracks")
+                        } else {
+                            "tracks".to_string()
+                        },
+                        e.to_string(),
+                    )
+                })?;
+            }
             configs.push(row);
             labels.push((
                 label,

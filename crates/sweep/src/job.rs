@@ -10,7 +10,7 @@ use lanekeep_imitation::experiment::{
 };
 
 use crate::error::{Result, SweepError};
-use crate::plan::{JobKind, Plan};
+use crate::plan::{JobKind, Plan, plan_path};
 
 /// `DIR/jobs/<id>.failed`.
 pub fn failed_marker(dir: &Path, id: usize) -> PathBuf {
@@ -26,6 +26,17 @@ pub fn run_job(
     progress: &(dyn Fn(&Progress) + Sync),
 ) -> Result<()> {
     let job = plan.job(dir, id)?;
+    // A job running elsewhere (another machine's task, another `sweep run`) is left to
+    // it: refused without a failure marker, which would misreport it.
+    if crate::status::lock_of(dir, plan, &job).is_some_and(|l| lanekeep_imitation::is_held(&l)) {
+        return Err(SweepError::Refused {
+            path: plan_path(dir),
+            reason: format!(
+                "job {id} ({}) is running already elsewhere",
+                plan.describe(&job)
+            ),
+        });
+    }
     let marker = failed_marker(dir, id);
     if marker.is_file() {
         std::fs::remove_file(&marker).map_err(SweepError::io(&marker))?;

@@ -78,6 +78,8 @@ pub fn run_local(
     jobs: usize,
     events: &(dyn Fn(&LocalEvent) + Sync),
 ) -> Result<LocalOutcome> {
+    // One local runner per sweep folder (each job also holds its own part's lock).
+    let _lock = lanekeep_imitation::OutputLock::folder(dir, "lanekeep sweep run")?;
     let mut outcome = LocalOutcome::default();
     let mut queue = Queue {
         pending: BTreeSet::new(),

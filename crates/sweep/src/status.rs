@@ -66,6 +66,18 @@ pub fn is_done(dir: &Path, plan: &Plan, job: &Job) -> bool {
     }
 }
 
+/// The lock file job `job` holds while it runs.
+pub fn lock_of(dir: &Path, plan: &Plan, job: &Job) -> Option<std::path::PathBuf> {
+    Some(match job.kind {
+        JobKind::Base { base } => {
+            ExperimentDir(&plan.cell_dir(dir, plan.bases.get(base)?.owner)).base_lock()
+        }
+        JobKind::Algorithm {
+            cell, algorithm, ..
+        } => ExperimentDir(&plan.cell_dir(dir, cell)).algorithm_lock(algorithm),
+    })
+}
+
 /// Every job's status.
 pub fn status(dir: &Path, plan: &Plan) -> Vec<JobStatus> {
     plan.jobs
