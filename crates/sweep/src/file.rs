@@ -238,7 +238,7 @@ impl SweepSpec {
                 .map_err(|e| invalid(path, "preset", e.to_string()))?,
             (None, Some(toml::Value::String(c))) => {
                 let file = dir.join(c);
-                ExperimentConfig::load(&file)?
+                ExperimentConfig::load(&file).map_err(|e| invalid(path, "config", e.to_string()))?
             }
             (Some(_), None) => return Err(invalid(path, "preset", "must be a string")),
             (None, Some(_)) => return Err(invalid(path, "config", "must be a string (a path)")),

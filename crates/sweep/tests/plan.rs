@@ -213,6 +213,12 @@ fn bad_sweep_files_are_refused_naming_the_file_and_the_field() {
         "no preset named",
     );
     refused(
+        "noconfig",
+        "config = \"missing.toml\"\nseeds = [1]\n",
+        "config",
+        "missing.toml",
+    );
+    refused(
         "unknown",
         &format!("{ok}[grid]\newc.lambdaa = [1, 2]\n"),
         "grid.ewc.lambdaa",
