@@ -16,6 +16,14 @@ mod sweep_cmd;
 mod track_cmd;
 mod train_cmd;
 
+/// mimalloc keeps freed memory for reuse instead of returning it to the system: training
+/// allocates and frees large buffers every step, and with glibc's allocator each one
+/// came back as fresh pages to fault in (two trainings side by side, 410 images/s
+/// together against 560 with mimalloc; `lanekeep bench policy`). Allocation never changes
+/// a result.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// Headless, deterministic lane-keeping simulator with an imitation-learning loop.
 ///
 /// Tracks are TOML files of straights, arcs and clothoids (see tracks/ and the README);

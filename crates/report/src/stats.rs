@@ -144,7 +144,7 @@ pub fn slope(points: &[(f64, f64)]) -> Option<f64> {
 pub enum Verdict {
     /// The effect's interval lies on the claim's side of zero.
     Supported,
-    /// The interval lies on the other side.
+    /// The interval lies on the other side, or at zero (no seed shows the effect).
     Contradicted,
     /// The interval contains zero, or there are fewer than two seeds.
     NotResolved,
@@ -162,13 +162,14 @@ impl Verdict {
 }
 
 /// The verdict on "the effect is positive" from its interval: supported when the whole
-/// interval is above zero, contradicted when it is below, and not resolved otherwise or
-/// with fewer than two seeds. An interval of a constant effect (every seed agreeing) is
+/// interval is above zero, contradicted when none of it is (an effect of exactly zero in
+/// every seed contradicts "positive" too), and not resolved otherwise or with fewer than
+/// two seeds. An interval of a constant effect (every seed agreeing) is
 /// a point, and decides as that point.
 pub fn verdict(effect: Option<&Interval>) -> Verdict {
     match effect {
         Some(i) if i.n >= 2 && i.lo > 0.0 => Verdict::Supported,
-        Some(i) if i.n >= 2 && i.hi < 0.0 => Verdict::Contradicted,
+        Some(i) if i.n >= 2 && i.hi <= 0.0 => Verdict::Contradicted,
         _ => Verdict::NotResolved,
     }
 }
@@ -205,6 +206,8 @@ mod tests {
         assert_eq!(verdict(Some(&i)), Verdict::Supported);
         let neg = mean_interval(&[-1.0, -2.0, -1.5, -1.0, -3.0]).unwrap();
         assert_eq!(verdict(Some(&neg)), Verdict::Contradicted);
+        let none = mean_interval(&[0.0, 0.0, 0.0, 0.0]).unwrap();
+        assert_eq!(verdict(Some(&none)), Verdict::Contradicted);
         let mixed = mean_interval(&[-1.0, 2.0, -1.5, 1.0, 0.5]).unwrap();
         assert_eq!(verdict(Some(&mixed)), Verdict::NotResolved);
         // One seed decides nothing, however large its effect.

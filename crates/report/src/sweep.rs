@@ -350,8 +350,8 @@ fn claims_section(plan: &Plan, all: &BTreeMap<Algorithm, Vec<Outcome>>) -> (Stri
         "## The thesis's claims\n\nEach effect is positive where the thesis is right. Paired by seed: a seed counts when \
          both algorithms' runs of that cell have finished and it can answer (a run that stopped before iteration 2 \
          cannot show forgetting after iteration 1; a slope needs two iterations). Verdicts: *supported* when the \
-         effect's 95 % interval lies above zero, *contradicted* when below, *not resolved* otherwise or with fewer \
-         than two seeds. Claim 2 is also contradicted when EWC-SD never finishes the test track in five or more \
+         effect's 95 % interval lies above zero, *contradicted* when none of it does (an effect of zero in every \
+         seed included), *not resolved* otherwise or with fewer than two seeds. Claim 2 is also contradicted when EWC-SD never finishes the test track in five or more \
          seeds (if it did in half of all seeds, that would happen less than 5 % of the time).\n\n",
     );
     let mut csv = csv_row(
@@ -404,6 +404,9 @@ fn claims_section(plan: &Plan, all: &BTreeMap<Algorithm, Vec<Outcome>>) -> (Stri
                 (None, _) => "no seed can answer yet".to_string(),
                 (Some(i), Verdict::Supported) => {
                     format!("yes, by {:.*} on average", c.digits, i.estimate)
+                }
+                (Some(i), Verdict::Contradicted) if i.lo == 0.0 && i.hi == 0.0 => {
+                    "no: no difference in any seed".to_string()
                 }
                 (Some(i), Verdict::Contradicted) => format!(
                     "no: the opposite, by {:.*} on average",
