@@ -24,6 +24,7 @@ pub mod dataset;
 pub mod error;
 pub mod experiment;
 pub mod fsutil;
+pub mod lanes;
 pub mod lock;
 pub mod paths;
 pub mod phase2;

@@ -71,7 +71,8 @@ impl Queue {
 }
 
 /// Runs every job of the sweep in `dir` that is not done, `jobs` at a time (at least 1).
-/// Jobs in one process share its worker threads; results do not depend on `jobs`.
+/// Each job runs in a pool of its own with its share of this process's threads; results
+/// do not depend on `jobs`.
 pub fn run_local(
     dir: &Path,
     plan: &Plan,
@@ -95,6 +96,9 @@ pub fn run_local(
             queue.pending.insert(job.id);
         }
     }
+    // Each job gets its share of this process's threads, in a pool of its own.
+    let (_, per_job) =
+        lanekeep_imitation::lanes::split(lanekeep_imitation::lanes::threads(), jobs.max(1));
     let state = Mutex::new((queue, outcome));
     let wake = Condvar::new();
     std::thread::scope(|scope| {
@@ -125,8 +129,10 @@ pub fn run_local(
                         return;
                     };
                     events(&LocalEvent::Started(id));
-                    let result = run_job(dir, plan, id, &|p| {
-                        events(&LocalEvent::Progress(id, p.clone()))
+                    let result = lanekeep_imitation::lanes::in_pool(per_job, || {
+                        run_job(dir, plan, id, &|p| {
+                            events(&LocalEvent::Progress(id, p.clone()))
+                        })
                     });
                     events(&LocalEvent::Ended(id, result.is_ok()));
                     let mut g = state.lock().expect("queue lock");

@@ -16,7 +16,6 @@ use std::path::Path;
 use std::sync::Mutex;
 
 use lanekeep_track::Track;
-use rayon::prelude::*;
 
 use super::base::{BaseState, ensure_base};
 use super::collect::needs_data;
@@ -665,10 +664,11 @@ pub fn run_experiment(
         Part::Base => Vec::new(),
         Part::Algorithm(a) => vec![a],
     };
-    let outcomes: Vec<Result<()>> = algorithms
-        .par_iter()
-        .map(|&a| run_algorithm(&ctx, a))
-        .collect();
+    // One lane per algorithm at a time, each with its own share of the threads (the base
+    // model above had them all): two trainings side by side each get a core.
+    let (lanes, per_lane) = crate::lanes::split(rayon::current_num_threads(), algorithms.len());
+    let outcomes: Vec<Result<()>> =
+        crate::lanes::run_lanes(&algorithms, lanes, per_lane, |&a| run_algorithm(&ctx, a));
     let results = ctx.write_results()?;
     outcomes.into_iter().collect::<Result<Vec<()>>>()?;
     Ok(results)

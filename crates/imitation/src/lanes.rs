@@ -1,0 +1,145 @@
+//! Lanes: work items (an experiment's algorithms, a sweep's jobs) run `lanes` at a time,
+//! each lane inside its own rayon pool with its own thread budget, so two trainings side
+//! by side never compete for one pool's threads (with one shared pool, a thread waiting
+//! inside one training steals the other's work, and neither gets a core of its own).
+//!
+//! Pools are kept for the life of the process and reused: their threads keep their
+//! renderers (see [`crate::renderers`]), which are never dropped. Results never depend on
+//! the budgets: every kernel splits work so that each value is reduced in one fixed order.
+
+use std::sync::{Arc, Mutex};
+
+use rayon::ThreadPool;
+
+/// Idle pools, by thread count.
+static POOLS: Mutex<Vec<(usize, Arc<ThreadPool>)>> = Mutex::new(Vec::new());
+
+/// A pool of `threads` threads from the cache (or a new one), returned on drop.
+struct Borrowed(Option<(usize, Arc<ThreadPool>)>);
+
+impl Borrowed {
+    fn take(threads: usize) -> Self {
+        let mut idle = POOLS.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(i) = idle.iter().position(|(n, _)| *n == threads) {
+            return Self(Some(idle.swap_remove(i)));
+        }
+        drop(idle);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .thread_name(|i| format!("lanekeep-lane-{i}"))
+            .build()
+            .map(Arc::new)
+            // Cannot start threads: run in the caller's pool instead (same results).
+            .ok();
+        Self(pool.map(|p| (threads, p)))
+    }
+
+    fn install<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
+        match &self.0 {
+            Some((_, pool)) => pool.install(f),
+            None => f(),
+        }
+    }
+}
+
+impl Drop for Borrowed {
+    fn drop(&mut self) {
+        if let Some(p) = self.0.take() {
+            POOLS.lock().unwrap_or_else(|e| e.into_inner()).push(p);
+        }
+    }
+}
+
+/// The threads the caller may use: its rayon pool's (the global pool's, or the one it
+/// runs in).
+pub fn threads() -> usize {
+    rayon::current_num_threads()
+}
+
+/// Runs `f` inside a pool of `threads` threads (kept and reused, as lanes' are).
+pub fn in_pool<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> R {
+    if threads == rayon::current_num_threads() {
+        return f();
+    }
+    Borrowed::take(threads).install(f)
+}
+
+/// How `threads` threads are split over `items` work items: (lanes, threads per lane).
+pub fn split(threads: usize, items: usize) -> (usize, usize) {
+    let lanes = threads.min(items).max(1);
+    (lanes, (threads / lanes).max(1))
+}
+
+/// Runs `f` on every item, at most `lanes` at a time, each call inside a pool of
+/// `per_lane` threads; the results in the items' order. With one lane whose budget is the
+/// caller's own pool, the items run in place, one after another.
+pub fn run_lanes<T: Sync, R: Send>(
+    items: &[T],
+    lanes: usize,
+    per_lane: usize,
+    f: impl Fn(&T) -> R + Sync,
+) -> Vec<R> {
+    if lanes <= 1 && per_lane == rayon::current_num_threads() {
+        return items.iter().map(&f).collect();
+    }
+    let next = Mutex::new(0usize);
+    let results: Mutex<Vec<Option<R>>> = Mutex::new(items.iter().map(|_| None).collect());
+    std::thread::scope(|s| {
+        for _ in 0..lanes.max(1).min(items.len()) {
+            s.spawn(|| {
+                let pool = Borrowed::take(per_lane);
+                loop {
+                    let i = {
+                        let mut n = next.lock().unwrap_or_else(|e| e.into_inner());
+                        let i = *n;
+                        *n += 1;
+                        i
+                    };
+                    let Some(item) = items.get(i) else {
+                        return;
+                    };
+                    let r = pool.install(|| f(item));
+                    results.lock().unwrap_or_else(|e| e.into_inner())[i] = Some(r);
+                }
+            });
+        }
+    });
+    results
+        .into_inner()
+        .unwrap_or_else(|e| e.into_inner())
+        .into_iter()
+        .map(|r| r.expect("every item ran"))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn items_run_in_their_own_pools_and_come_back_in_order() {
+        assert_eq!(split(2, 6), (2, 1));
+        assert_eq!(split(2, 1), (1, 2));
+        assert_eq!(split(8, 3), (3, 2));
+        assert_eq!(split(1, 4), (1, 1));
+        let items: Vec<u32> = (0..7).collect();
+        let out = run_lanes(&items, 2, 1, |&i| (i * 10, rayon::current_num_threads()));
+        assert_eq!(
+            out.iter().map(|o| o.0).collect::<Vec<_>>(),
+            [0, 10, 20, 30, 40, 50, 60]
+        );
+        assert!(
+            out.iter().all(|o| o.1 == 1),
+            "each lane has one thread: {out:?}"
+        );
+        let out = run_lanes(&items, 1, 3, |_| rayon::current_num_threads());
+        assert!(out.iter().all(|&n| n == 3));
+        // Pools are reused, not made per call: never more one-thread pools than lanes
+        // ran at once.
+        for _ in 0..5 {
+            run_lanes(&items, 2, 1, |_| ());
+        }
+        let ones = POOLS.lock().unwrap().iter().filter(|(n, _)| *n == 1).count();
+        assert!((1..=2).contains(&ones), "{ones} one-thread pools");
+    }
+}
