@@ -17,10 +17,10 @@ mod track_cmd;
 mod train_cmd;
 
 /// mimalloc keeps freed memory for reuse instead of returning it to the system: training
-/// allocates and frees large buffers every step, and with glibc's allocator each one
-/// came back as fresh pages to fault in (two trainings side by side, 410 images/s
-/// together against 560 with mimalloc; `lanekeep bench policy`). Allocation never changes
-/// a result.
+/// allocates and frees large buffers every step, and glibc's allocator hands them back as
+/// fresh pages to fault in. Side by side (`lanekeep bench policy`, 2 cores): training
+/// 474-501 images/s with glibc against 512-535, the experiment's training call 440-450
+/// against 503-513. Allocation never changes a result.
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
