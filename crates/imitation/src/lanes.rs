@@ -139,7 +139,12 @@ mod tests {
         for _ in 0..5 {
             run_lanes(&items, 2, 1, |_| ());
         }
-        let ones = POOLS.lock().unwrap().iter().filter(|(n, _)| *n == 1).count();
+        let ones = POOLS
+            .lock()
+            .unwrap()
+            .iter()
+            .filter(|(n, _)| *n == 1)
+            .count();
         assert!((1..=2).contains(&ones), "{ones} one-thread pools");
     }
 }

@@ -129,9 +129,27 @@ pub fn run_local(
                         return;
                     };
                     events(&LocalEvent::Started(id));
-                    let result = lanekeep_imitation::lanes::in_pool(per_job, || {
-                        run_job(dir, plan, id, &|p| {
-                            events(&LocalEvent::Progress(id, p.clone()))
+                    // A panic (a bug, never bad input) fails its job, not the others.
+                    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                        lanekeep_imitation::lanes::in_pool(per_job, || {
+                            run_job(dir, plan, id, &|p| {
+                                events(&LocalEvent::Progress(id, p.clone()))
+                            })
+                        })
+                    }))
+                    .unwrap_or_else(|panic| {
+                        let what = panic
+                            .downcast_ref::<String>()
+                            .map(String::as_str)
+                            .or_else(|| panic.downcast_ref::<&str>().copied())
+                            .unwrap_or("a panic");
+                        Err(SweepError::Job {
+                            job: id,
+                            what: plan.describe(&plan.jobs[id]),
+                            source: Box::new(SweepError::Refused {
+                                path: dir.to_path_buf(),
+                                reason: format!("panicked: {what}"),
+                            }),
                         })
                     });
                     events(&LocalEvent::Ended(id, result.is_ok()));
