@@ -65,6 +65,7 @@ pub fn safety_targets(policy: &PilotNet, data: &Examples<'_>, tau: f64) -> Resul
         .chunks(100 * FRAME_BYTES)
         .zip(data.labels.chunks(100))
     {
+        // `predict`: exactly the output the policy steers with, frame by frame.
         let pred = policy.predict(frames)?;
         out.extend(pred.iter().zip(labels).map(|(p, y)| {
             if f64::from(p - y).abs() > tau {

@@ -355,7 +355,12 @@ impl PilotNet {
 
     /// Steering for a batch of normalised NHWC images `[N, 66, 200, 3]`; `[N]` out.
     /// With `dropout`, masks are drawn for the hidden dense layers (training mode).
-    pub fn forward(&self, x: &Tensor, mut dropout: Option<Dropout<'_>>) -> Result<Tensor> {
+    pub fn forward(&self, x: &Tensor, dropout: Option<Dropout<'_>>) -> Result<Tensor> {
+        self.head(&self.features(x)?, dropout)
+    }
+
+    /// The convolutions: `[N, 66, 200, 3]` to the flattened features `[N, F]`.
+    fn features(&self, x: &Tensor) -> Result<Tensor> {
         let mut h = x.clone();
         for (i, s) in self.arch.convs.iter().enumerate() {
             let (w, b) = (
@@ -377,7 +382,13 @@ impl PilotNet {
             };
         }
         let n = h.dims()[0];
-        h = h.reshape((n, ()))?;
+        Ok(h.reshape((n, ()))?)
+    }
+
+    /// The dense layers and the output: `[N, F]` to `[N]`.
+    fn head(&self, features: &Tensor, mut dropout: Option<Dropout<'_>>) -> Result<Tensor> {
+        let mut h = features.clone();
+        let n = h.dims()[0];
         for i in 0..self.arch.hidden.len() {
             let (w, b) = (
                 self.p(&format!("fc{}.weight", i + 1)),
@@ -405,10 +416,33 @@ impl PilotNet {
         Ok(out.reshape(n)?)
     }
 
-    /// Inference on raw frames (`n * 66 * 200 * 3` RGB bytes).
-    pub fn predict(&self, frames: &[u8]) -> Result<Vec<f32>> {
+    /// Inference on raw frames as one batched forward pass: faster than [`PilotNet::predict`]
+    /// for many frames, but a frame's output may differ from its `predict` output in the
+    /// last bits, by how the batch blocks the dense layers' products. For fixed batchings
+    /// whose numbers are reported, not driven on (validation MSE in chunks of 100).
+    pub fn predict_batch(&self, frames: &[u8]) -> Result<Vec<f32>> {
         let x = images_to_tensor(frames, &self.device)?;
         Ok(self.forward(&x, None)?.to_vec1::<f32>()?)
+    }
+
+    /// Inference on raw frames (`n * 66 * 200 * 3` RGB bytes). On the CPU each frame's
+    /// output is bit-identical whatever batch it comes in (alone, or with the other runs
+    /// of an evaluation round): the convolutions work image by image, and the dense
+    /// layers run one row at a time, because a batched matrix product blocks its
+    /// reductions by the batch size, which moves the last bits.
+    pub fn predict(&self, frames: &[u8]) -> Result<Vec<f32>> {
+        let x = images_to_tensor(frames, &self.device)?;
+        let n = x.dims()[0];
+        if n == 1 || !self.device.is_cpu() {
+            return Ok(self.forward(&x, None)?.to_vec1::<f32>()?);
+        }
+        let features = self.features(&x)?;
+        let mut out = Vec::with_capacity(n);
+        for i in 0..n {
+            let row = features.narrow(0, i, 1)?.contiguous()?;
+            out.extend(self.head(&row, None)?.to_vec1::<f32>()?);
+        }
+        Ok(out)
     }
 }
 

@@ -173,7 +173,7 @@ pub fn evaluate_mse(net: &PilotNet, data: &Examples<'_>, batch: usize) -> Result
     let mut sum = 0.0;
     for chunk in idx.chunks(batch.max(1)) {
         let (f, l) = data.batch(chunk);
-        let pred = net.predict(&f)?;
+        let pred = net.predict_batch(&f)?;
         sum += pred
             .iter()
             .zip(&l)

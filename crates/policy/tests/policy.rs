@@ -406,6 +406,35 @@ fn training_is_bit_deterministic_whatever_the_thread_count() {
 }
 
 #[test]
+fn a_frames_output_is_the_same_alone_and_in_any_batch() {
+    let dev = Device::Cpu;
+    let net = PilotNet::new(Architecture::default(), 3, &dev).unwrap();
+    let (f, _) = task(1, 50, 4);
+    let alone: Vec<u32> = f
+        .chunks_exact(FRAME_BYTES)
+        .map(|x| net.predict(x).unwrap()[0].to_bits())
+        .collect();
+    for n in [9, 16, 50] {
+        for threads in [1, 2] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let batch: Vec<u32> = pool.install(|| {
+                net.predict(&f[..n * FRAME_BYTES])
+                    .unwrap()
+                    .iter()
+                    .map(|v| v.to_bits())
+                    .collect()
+            });
+            assert_eq!(batch, alone[..n], "batch of {n} on {threads} thread(s)");
+        }
+    }
+    // The batch is not trivially constant.
+    assert!(alone.iter().any(|&b| b != alone[0]));
+}
+
+#[test]
 fn checkpoints_round_trip_bit_exactly_and_refuse_bad_files() {
     let dev = Device::Cpu;
     let dir = std::env::temp_dir().join(format!("lanekeep-ckpt-{}", std::process::id()));
