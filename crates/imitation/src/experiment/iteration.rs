@@ -139,16 +139,13 @@ pub(super) fn run_iteration(
     let (mut vframes, mut vlabels) = select(&new_frames, &new_labels, &split.validation);
     let mut kept_examples = 0u64;
     if a.aggregates() {
+        // Earlier stages from memory (read from disk once per run, see `kept`).
         for k in 0..i {
-            let ds = Dataset::open(&layout.stage(a, k).data())?;
-            let sk = Split::load(&layout.stage(a, k).split(), ds.len())?;
-            let (f, l) = examples_of(&ds, None)?;
-            let (tf, tl) = select(&f, &l, &sk.train);
-            frames.extend_from_slice(&tf);
-            labels.extend_from_slice(&tl);
-            let (vf, vl) = select(&f, &l, &sk.validation);
-            vframes.extend_from_slice(&vf);
-            vlabels.extend_from_slice(&vl);
+            let kept = ctx.kept.get(&layout.stage(a, k))?;
+            frames.extend_from_slice(&kept.frames);
+            labels.extend_from_slice(&kept.labels);
+            vframes.extend_from_slice(&kept.vframes);
+            vlabels.extend_from_slice(&kept.vlabels);
         }
         kept_examples = (labels.len() + vlabels.len()) as u64;
     }

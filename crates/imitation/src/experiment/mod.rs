@@ -13,6 +13,7 @@ mod base;
 pub mod collect;
 pub mod config;
 mod iteration;
+mod kept;
 pub mod layout;
 pub mod results;
 pub mod runner;

@@ -225,6 +225,8 @@ pub(super) struct Ctx<'a> {
     pub(super) base: BaseState,
     pub(super) states: Mutex<BTreeMap<Algorithm, AlgorithmState>>,
     pub(super) log: Mutex<()>,
+    /// Earlier stages' examples, for the aggregating algorithms.
+    pub(super) kept: super::kept::KeptCache,
 }
 
 pub(super) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ImitationError + '_ {
@@ -656,6 +658,7 @@ pub fn run_experiment(
         },
         states: Mutex::new(BTreeMap::new()),
         log: Mutex::new(()),
+        kept: super::kept::KeptCache::default(),
     };
     ctx.base = ensure_base(&ctx)?;
     ctx.write_results()?;
