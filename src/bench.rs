@@ -559,6 +559,10 @@ struct LoopBench {
     median_wall_s: f64,
     real_time_factor: f64,
     ms_per_decision: f64,
+    /// The same round with the runs in lockstep and their frames in one batch per
+    /// decision (what the experiment's evaluation does).
+    median_wall_s_batched: f64,
+    real_time_factor_batched: f64,
     adapter: String,
 }
 
@@ -613,15 +617,50 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
             wall,
         ))
     };
-    let (adapter, measured) = pool.install(|| -> Result<_> {
+    // The same runs in lockstep, the network seeing every running car's frame at once.
+    let batched = || -> Result<f64> {
+        let t0 = Instant::now();
+        let runs: Vec<(&lanekeep_track::Track, u64)> = jobs
+            .iter()
+            .map(|&(t, r)| {
+                let nt = &tracks[t];
+                (&nt.track, seed::run_seed(seed::THESIS_SEED, &nt.stem, r))
+            })
+            .collect();
+        let deciders: Vec<_> = runs
+            .iter()
+            .map(|_| {
+                let mut expert = PurePursuit::default();
+                let policy_steers = args.policy_steers;
+                move |obs: &lanekeep_sim::Observation<'_>, out: f32| {
+                    let e = expert.command(obs);
+                    if policy_steers { f64::from(out) } else { e }
+                }
+            })
+            .collect();
+        lanekeep_imitation::lockstep::drive_lockstep(
+            &runs,
+            &cfg,
+            &cam,
+            backend,
+            &net,
+            deciders,
+            &|_, _| {},
+        )?;
+        Ok(t0.elapsed().as_secs_f64())
+    };
+    let (adapter, measured, measured_batched) = pool.install(|| -> Result<_> {
         let adapter = adapter_name(&tracks[0].track, &cam, backend)?;
         // Warm up: every worker makes its renderers once.
         round()?;
-        let mut m = Vec::new();
+        batched()?;
+        // Alternating, so that both see the same machine.
+        let (mut m, mut b) = (Vec::new(), Vec::new());
         for _ in 0..args.repeat.max(1) {
             m.push(round()?);
+            b.push(batched()?);
         }
-        Ok((adapter, m))
+        Ok((adapter, m, b))
     })?;
     let (simulated, decisions) = (measured[0].0, measured[0].1);
     let wall = median(measured.iter().map(|m| m.2).collect());
@@ -634,6 +673,8 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
         median_wall_s: wall,
         real_time_factor: simulated / wall,
         ms_per_decision: wall * 1e3 * threads as f64 / decisions as f64,
+        median_wall_s_batched: median(measured_batched.clone()),
+        real_time_factor_batched: simulated / median(measured_batched),
         adapter,
     };
     if args.json {
@@ -642,7 +683,8 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
     crate::output::print_out(&format!(
         "evaluation round: {} runs, {:.0} s of driving, {} decisions, {threads} thread(s), {}\n\
          median wall time of {} repeats: {:.2} s = {:.0}x real time \
-         ({:.2} ms of one thread per decision: render + CNN + physics)\n",
+         ({:.2} ms of one thread per decision: render + CNN + physics)\n\
+         in lockstep, one batch per decision: {:.2} s = {:.0}x real time\n",
         report.runs,
         report.simulated_s,
         report.decisions,
@@ -650,6 +692,8 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
         report.repeats,
         report.median_wall_s,
         report.real_time_factor,
-        report.ms_per_decision
+        report.ms_per_decision,
+        report.median_wall_s_batched,
+        report.real_time_factor_batched
     ))
 }

@@ -26,6 +26,7 @@ pub mod experiment;
 pub mod fsutil;
 pub mod lanes;
 pub mod lock;
+pub mod lockstep;
 pub mod paths;
 pub mod phase2;
 pub mod record;
