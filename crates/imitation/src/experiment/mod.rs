@@ -12,9 +12,11 @@
 mod base;
 pub mod collect;
 pub mod config;
+mod identity;
 mod iteration;
 mod kept;
 pub mod layout;
+mod options;
 pub mod results;
 pub mod runner;
 pub mod split;

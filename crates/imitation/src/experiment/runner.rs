@@ -20,8 +20,10 @@ use lanekeep_track::Track;
 use super::base::{BaseState, ensure_base};
 use super::collect::needs_data;
 use super::config::{Algorithm, ExperimentConfig, stem};
+use super::identity::{Identity, check_identity};
 use super::iteration::run_iteration;
 use super::layout::{ExperimentDir, IDENTITY};
+pub use super::options::{Mode, Part, Progress, RunOptions, Stage};
 use super::results::{AlgorithmState, BaseResult, Results, RunResult};
 use super::workers::{NamedTrack, adapter_name};
 use crate::error::{ImitationError, Result};
@@ -30,190 +32,6 @@ use crate::lock::{LOCK_FILE, OutputLock};
 
 /// `results.json`'s format tag.
 pub const RESULTS_FORMAT: &str = "lanekeep-experiment-results/1";
-
-/// What produced an experiment folder's data: the resolved config and the program's
-/// version, written with the first file and compared on every resume.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-struct Identity {
-    format: String,
-    version: String,
-    config: serde_json::Value,
-}
-
-impl Identity {
-    fn of(cfg: &ExperimentConfig) -> Self {
-        Self {
-            format: "lanekeep-experiment-identity/1".into(),
-            version: env!("CARGO_PKG_VERSION").into(),
-            config: serde_json::to_value(cfg).unwrap_or(serde_json::Value::Null),
-        }
-    }
-}
-
-/// Leaf paths where `a` and `b` differ (`ewc.lambda: 5000.0 -> 500.0`).
-fn differences(prefix: &str, a: &serde_json::Value, b: &serde_json::Value, out: &mut Vec<String>) {
-    use serde_json::Value;
-    match (a, b) {
-        (Value::Object(x), Value::Object(y)) => {
-            let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
-            for k in keys {
-                let p = if prefix.is_empty() {
-                    k.clone()
-                } else {
-                    format!("{prefix}.{k}")
-                };
-                differences(
-                    &p,
-                    x.get(k).unwrap_or(&Value::Null),
-                    y.get(k).unwrap_or(&Value::Null),
-                    out,
-                );
-            }
-        }
-        _ if a == b => {}
-        _ => out.push(format!("{prefix}: {a} -> {b}")),
-    }
-}
-
-/// Refuses to resume `dir` with `cfg` unless `cfg` and this program are what produced it.
-fn check_identity(dir: &Path, cfg: &ExperimentConfig) -> Result<()> {
-    let path = ExperimentDir(dir).identity();
-    if !path.is_file() {
-        return Err(ImitationError::Refused {
-            path,
-            reason: "missing: the folder does not say what produced its data (an older \
-                     lanekeep, or not an experiment), so it cannot be resumed safely"
-                .into(),
-        });
-    }
-    let saved: Identity = read_json(&path)?;
-    let now = Identity::of(cfg);
-    if saved.version != now.version {
-        return Err(ImitationError::Refused {
-            path,
-            reason: format!(
-                "written by lanekeep {}, this is {}: results would mix two programs",
-                saved.version, now.version
-            ),
-        });
-    }
-    let mut diff = Vec::new();
-    differences("", &saved.config, &now.config, &mut diff);
-    if !diff.is_empty() {
-        return Err(ImitationError::Refused {
-            path: ExperimentDir(dir).config(),
-            reason: format!(
-                "differs from the config that produced this folder's data ({}): {}; \
-                 restore it, or start a new experiment",
-                IDENTITY,
-                diff.join("; ")
-            ),
-        });
-    }
-    Ok(())
-}
-
-/// A stage of the work, for progress reports.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Stage {
-    /// Recording the expert's demonstrations.
-    Record,
-    /// Collecting an iteration's data.
-    Collect,
-    /// Training.
-    Train,
-    /// Computing the Fisher.
-    Fisher,
-    /// The evaluation round.
-    Evaluate,
-}
-
-impl Stage {
-    /// Lower-case name.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Stage::Record => "record",
-            Stage::Collect => "collect",
-            Stage::Train => "train",
-            Stage::Fisher => "fisher",
-            Stage::Evaluate => "evaluate",
-        }
-    }
-}
-
-/// A progress report.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Progress {
-    /// Work within a stage: `done` of `total` units (samples, steps, runs).
-    Stage {
-        /// `None` for the base model.
-        algorithm: Option<Algorithm>,
-        /// Iteration (0: the base model).
-        iteration: u32,
-        /// Which stage.
-        stage: Stage,
-        /// Units done.
-        done: u64,
-        /// Units in all.
-        total: u64,
-    },
-    /// An iteration (or the base model) is complete and saved.
-    Done {
-        /// `None` for the base model.
-        algorithm: Option<Algorithm>,
-        /// Iteration (0: the base model).
-        iteration: u32,
-        /// A one-line summary.
-        summary: String,
-        /// Whether the algorithm has stopped.
-        stopped: bool,
-    },
-}
-
-/// How to run.
-pub struct RunOptions<'a> {
-    /// Called from any thread.
-    pub progress: &'a (dyn Fn(&Progress) + Sync),
-    /// Return after this many iterations per algorithm in this call (to test resuming:
-    /// the state on disk is then exactly that of a run killed between iterations).
-    pub stop_after: Option<u32>,
-    /// Which part of the experiment this call runs.
-    pub part: Part,
-}
-
-/// A part of an experiment, run on its own (a sweep's job): several processes may run
-/// different parts of one folder at the same time, each holding its part's lock, and
-/// the folder ends exactly as if one process had run it all.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Part {
-    /// The base model, then every algorithm: the whole experiment, one writer.
-    #[default]
-    All,
-    /// The base model only.
-    Base,
-    /// One algorithm's iterations; the base model must be complete.
-    Algorithm(Algorithm),
-}
-
-impl Part {
-    /// `"the base model"`, `"algorithm ewc_sd"`.
-    pub fn describe(self) -> String {
-        match self {
-            Part::All => "the whole experiment".into(),
-            Part::Base => "the base model".into(),
-            Part::Algorithm(a) => format!("algorithm {}", a.as_str()),
-        }
-    }
-}
-
-/// Whether to start afresh or continue.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Mode {
-    /// A new experiment into an empty (or missing) folder.
-    Fresh,
-    /// Continue the experiment in the folder.
-    Resume,
-}
 
 /// What every stage needs: the folder, the config, the tracks, the base model's state.
 pub(super) struct Ctx<'a> {
@@ -667,11 +485,13 @@ pub fn run_experiment(
         Part::Base => Vec::new(),
         Part::Algorithm(a) => vec![a],
     };
-    // One lane per algorithm at a time, each with its own share of the threads (the base
-    // model above had them all): two trainings side by side each get a core.
-    let (lanes, per_lane) = crate::lanes::split(rayon::current_num_threads(), algorithms.len());
+    // A lane per algorithm, each iteration with the lane's share of the threads then (the
+    // base model above had them all): trainings side by side each get their own pool, and
+    // the last algorithm still running gets every thread.
     let outcomes: Vec<Result<()>> =
-        crate::lanes::run_lanes(&algorithms, lanes, per_lane, |&a| run_algorithm(&ctx, a));
+        crate::lanes::run_shared(&algorithms, rayon::current_num_threads(), |&a, share| {
+            run_algorithm(&ctx, a, share)
+        });
     let results = ctx.write_results()?;
     outcomes.into_iter().collect::<Result<Vec<()>>>()?;
     Ok(results)
@@ -749,7 +569,7 @@ fn load_state(ctx: &Ctx<'_>, a: Algorithm) -> Result<AlgorithmState> {
     Ok(state)
 }
 
-fn run_algorithm(ctx: &Ctx<'_>, a: Algorithm) -> Result<()> {
+fn run_algorithm(ctx: &Ctx<'_>, a: Algorithm, share: &crate::lanes::Share<'_>) -> Result<()> {
     let mut state = load_state(ctx, a)?;
     ctx.states
         .lock()
@@ -774,7 +594,8 @@ fn run_algorithm(ctx: &Ctx<'_>, a: Algorithm) -> Result<()> {
         if !needs_data(ctx.cfg, &ctx.tracks, &previous) {
             state.stopped = Some("all_finished".into());
         } else {
-            run_iteration(ctx, a, i, &previous, &mut state)?;
+            // Each iteration in this lane's share of the threads as it is now.
+            share.install(|| run_iteration(ctx, a, i, &previous, &mut state))?;
             done_here += 1;
             let last = state.iterations.last().expect("just pushed");
             if ctx.cfg.stop_when_all_finished && last.all_finished {
