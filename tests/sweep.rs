@@ -169,6 +169,7 @@ fn a_sweep_gives_the_same_cells_alone_here_killed_and_on_slurm() {
         eprintln!(
             "SKIPPED the Slurm part of this test: sbatch is not installed (.ci/run installs Slurm and starts a one-node cluster with .ci/slurm.sh)"
         );
+        let _ = std::fs::remove_dir_all(&root);
         return;
     }
     let slurm = plan(&root, "slurm");
@@ -213,4 +214,6 @@ fn a_sweep_gives_the_same_cells_alone_here_killed_and_on_slurm() {
     // Everything done: a resubmission submits nothing.
     let out = ok(&["sweep", "submit", s(&slurm), "--slurm"]);
     assert!(out.contains("nothing to submit"), "{out}");
+    // Four sweeps and two experiments: about 0.5 GB.
+    let _ = std::fs::remove_dir_all(&root);
 }
