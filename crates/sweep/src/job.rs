@@ -91,7 +91,12 @@ fn attempt(
 fn share_base(from: &Path, to: &Path) -> Result<()> {
     let src = ExperimentDir(from);
     let dst = ExperimentDir(to);
-    // The cell's own base.lock: the jobs of one cell take turns sharing it.
+    // Shared with the cell's other jobs, never under a whole-experiment writer; and the
+    // cell's own base.lock: the jobs of one cell take turns sharing the base.
+    let _folder = lanekeep_imitation::OutputLock::folder_shared(
+        to,
+        "lanekeep sweep job: sharing the base model",
+    )?;
     let _turn = lanekeep_imitation::wait_turn(&dst.base_lock())?;
     if dst.base_state().is_file() {
         return Ok(());
