@@ -1,7 +1,7 @@
-//! Lanes: work items (an experiment's algorithms, a sweep's jobs) run `lanes` at a time,
-//! each lane inside its own rayon pool with its own thread budget (for an experiment's
-//! algorithms, re-sized at every iteration to the lanes still busy: [`run_shared`]), so two trainings side
-//! by side never compete for one pool's threads (with one shared pool, a thread waiting
+//! Lanes: work items (an experiment's algorithms, a sweep's jobs), each inside its own
+//! rayon pool with its own thread budget (for an experiment's algorithms, re-sized at
+//! every iteration to the lanes still busy: [`run_shared`]), so two trainings side by
+//! side never compete for one pool's threads (with one shared pool, a thread waiting
 //! inside one training steals the other's work, and neither gets a core of its own).
 //!
 //! Pools are kept for the life of the process and reused: their threads keep their
@@ -70,48 +70,6 @@ pub fn in_pool<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> R {
 pub fn split(threads: usize, items: usize) -> (usize, usize) {
     let lanes = threads.min(items).max(1);
     (lanes, (threads / lanes).max(1))
-}
-
-/// Runs `f` on every item, at most `lanes` at a time, each call inside a pool of
-/// `per_lane` threads; the results in the items' order. With one lane whose budget is the
-/// caller's own pool, the items run in place, one after another.
-pub fn run_lanes<T: Sync, R: Send>(
-    items: &[T],
-    lanes: usize,
-    per_lane: usize,
-    f: impl Fn(&T) -> R + Sync,
-) -> Vec<R> {
-    if lanes <= 1 && per_lane == rayon::current_num_threads() {
-        return items.iter().map(&f).collect();
-    }
-    let next = Mutex::new(0usize);
-    let results: Mutex<Vec<Option<R>>> = Mutex::new(items.iter().map(|_| None).collect());
-    std::thread::scope(|s| {
-        for _ in 0..lanes.max(1).min(items.len()) {
-            s.spawn(|| {
-                let pool = Borrowed::take(per_lane);
-                loop {
-                    let i = {
-                        let mut n = next.lock().unwrap_or_else(|e| e.into_inner());
-                        let i = *n;
-                        *n += 1;
-                        i
-                    };
-                    let Some(item) = items.get(i) else {
-                        return;
-                    };
-                    let r = pool.install(|| f(item));
-                    results.lock().unwrap_or_else(|e| e.into_inner())[i] = Some(r);
-                }
-            });
-        }
-    });
-    results
-        .into_inner()
-        .unwrap_or_else(|e| e.into_inner())
-        .into_iter()
-        .map(|r| r.expect("every item ran"))
-        .collect()
 }
 
 /// A lane's share of the threads, taken afresh at each call: all of them divided by the
@@ -191,21 +149,25 @@ mod tests {
         assert_eq!(split(8, 3), (3, 2));
         assert_eq!(split(1, 4), (1, 1));
         let items: Vec<u32> = (0..7).collect();
-        let out = run_lanes(&items, 2, 1, |&i| (i * 10, rayon::current_num_threads()));
+        // Seven lanes busy on two threads: a one-thread pool each, results in order.
+        let all_busy = std::sync::Barrier::new(items.len());
+        let out = run_shared(&items, 2, |&i, share| {
+            all_busy.wait();
+            let r = share.install(|| (i * 10, rayon::current_num_threads()));
+            all_busy.wait();
+            r
+        });
         assert_eq!(
             out.iter().map(|o| o.0).collect::<Vec<_>>(),
             [0, 10, 20, 30, 40, 50, 60]
         );
-        assert!(
-            out.iter().all(|o| o.1 == 1),
-            "each lane has one thread: {out:?}"
-        );
-        let out = run_lanes(&items, 1, 3, |_| rayon::current_num_threads());
-        assert!(out.iter().all(|&n| n == 3));
+        assert!(out.iter().all(|o| o.1 == 1), "{out:?}");
+        let out = in_pool(3, rayon::current_num_threads);
+        assert_eq!(out, 3);
         // Pools are reused, not made per call: never more one-thread pools than lanes
         // ran at once.
         for _ in 0..5 {
-            run_lanes(&items, 2, 1, |_| ());
+            run_shared(&items, 2, |_, share| share.install(|| ()));
         }
         let ones = POOLS
             .lock()
@@ -213,7 +175,7 @@ mod tests {
             .iter()
             .filter(|(n, _)| *n == 1)
             .count();
-        assert!((1..=2).contains(&ones), "{ones} one-thread pools");
+        assert!((1..=items.len()).contains(&ones), "{ones} one-thread pools");
 
         // The last busy lane gets every thread.
         // Item 0 is short, item 1 long: once item 0 is done, item 1's next piece of

@@ -17,16 +17,21 @@ fn fixture(name: &str) -> PathBuf {
         .join(name)
 }
 
-#[test]
-fn lockstep_runs_equal_the_same_runs_driven_alone() {
-    let tracks: Vec<Track> = [
+/// The three short fixture tracks.
+fn tracks() -> Vec<Track> {
+    [
         "short_curves.toml",
         "short_straight.toml",
         "short_sharp.toml",
     ]
     .iter()
     .map(|n| Track::load(fixture(n)).unwrap())
-    .collect();
+    .collect()
+}
+
+#[test]
+fn lockstep_runs_equal_the_same_runs_driven_alone() {
+    let tracks = tracks();
     let sim = SimConfig::default();
     let camera = CameraConfig::default();
     let backend = Backend::default();
@@ -65,14 +70,7 @@ fn lockstep_runs_equal_the_same_runs_driven_alone() {
 /// times, each still equal to the run driven alone.
 #[test]
 fn lockstep_runs_that_end_at_different_decisions_equal_them_driven_alone() {
-    let tracks: Vec<Track> = [
-        "short_curves.toml",
-        "short_straight.toml",
-        "short_sharp.toml",
-    ]
-    .iter()
-    .map(|n| Track::load(fixture(n)).unwrap())
-    .collect();
+    let tracks = tracks();
     let sim = SimConfig::default();
     let camera = CameraConfig::default();
     let backend = Backend::default();
