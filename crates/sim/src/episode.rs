@@ -1,5 +1,7 @@
 //! Episodes: start, step by decisions, end conditions, metrics, trajectory.
 
+use std::sync::Arc;
+
 use lanekeep_track::{Frenet, Projector, Track};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -98,10 +100,27 @@ pub struct RunRecord {
     pub trajectory: Vec<TrajectoryPoint>,
 }
 
+/// The track an episode drives: borrowed (the runner's loops) or shared, so that an
+/// episode can outlive the caller's stack frame (an environment object that a scripting
+/// language holds).
+enum TrackRef<'t> {
+    Borrowed(&'t Track),
+    Shared(Arc<Track>),
+}
+
+impl TrackRef<'_> {
+    fn get(&self) -> &Track {
+        match self {
+            TrackRef::Borrowed(t) => t,
+            TrackRef::Shared(t) => t,
+        }
+    }
+}
+
 /// A running episode, stepped one driver decision at a time, so that callers can render
 /// frames, consult several drivers and record data between decisions.
 pub struct Simulation<'t> {
-    track: &'t Track,
+    track: TrackRef<'t>,
     cfg: SimConfig,
     seed: u64,
     car: CarWorld,
@@ -139,11 +158,26 @@ impl<'t> Simulation<'t> {
         Self::new_at(track, cfg, seed, 0.0)
     }
 
+    /// Like [`Simulation::new`], holding a share of the track instead of borrowing it, so
+    /// the episode can be kept in an object of its own (the Python environment's).
+    pub fn new_shared(
+        track: Arc<Track>,
+        cfg: &SimConfig,
+        seed: u64,
+    ) -> Result<Simulation<'static>> {
+        Simulation::start(TrackRef::Shared(track), cfg, seed, 0.0)
+    }
+
     /// Like [`Simulation::new`] but starting at arc length `start_s` (clamped to the
     /// route), e.g. just before a curve chosen for collection. The odometer starts at 0
     /// and the time limit covers the rest of the route.
     pub fn new_at(track: &'t Track, cfg: &SimConfig, seed: u64, start_s: f64) -> Result<Self> {
+        Self::start(TrackRef::Borrowed(track), cfg, seed, start_s)
+    }
+
+    fn start(track_ref: TrackRef<'t>, cfg: &SimConfig, seed: u64, start_s: f64) -> Result<Self> {
         cfg.validate()?;
+        let track = track_ref.get();
         let start_s = if start_s.is_finite() {
             start_s.clamp(0.0, (track.length() - 1.0).max(0.0))
         } else {
@@ -173,7 +207,7 @@ impl<'t> Simulation<'t> {
             (n.steering_sd > 0.0).then(|| Normal::new(0.0, n.steering_sd).expect("validated sd"));
         let timeout_s = cfg.timeout_factor * (track.length() - start_s) / cfg.speed_mps() + 10.0;
         let mut sim = Self {
-            track,
+            track: track_ref,
             cfg: *cfg,
             seed,
             car,
@@ -210,7 +244,7 @@ impl<'t> Simulation<'t> {
             wheelbase_m: v.wheelbase_m,
             max_wheel_angle: v.max_wheel_angle_deg.to_radians(),
             frenet: self.frenet,
-            track: self.track,
+            track: self.track.get(),
             camera,
         }
     }
@@ -235,7 +269,7 @@ impl<'t> Simulation<'t> {
             self.time_s = self.steps as f64 / f64::from(self.cfg.physics_hz);
             let p = self.car.pose();
             self.odometer += (p.x - before.x).hypot(p.y - before.y);
-            self.frenet = self.projector.project(self.track, p.x, p.y, p.yaw);
+            self.frenet = self.projector.project(self.track.get(), p.x, p.y, p.yaw);
             let lat = self.frenet.lateral_offset.abs();
             self.max_abs_lat = self.max_abs_lat.max(lat);
             self.sum_abs_lat += lat;
@@ -256,8 +290,8 @@ impl<'t> Simulation<'t> {
 
     fn check_end(&self) -> Option<EndReason> {
         let f = &self.frenet;
-        let half_road = 0.5 * self.track.road().road_width_m;
-        if f.s >= self.track.length() {
+        let half_road = 0.5 * self.track.get().road().road_width_m;
+        if f.s >= self.track.get().length() {
             Some(EndReason::Finished)
         } else if f.lateral_from_centre.abs() > half_road {
             Some(EndReason::OffRoad)
@@ -308,8 +342,8 @@ impl<'t> Simulation<'t> {
     }
 
     /// The track being driven.
-    pub fn track(&self) -> &'t Track {
-        self.track
+    pub fn track(&self) -> &Track {
+        self.track.get()
     }
 
     /// Finishes the record (call after the episode ended, or to cut it short: an episode
@@ -317,11 +351,12 @@ impl<'t> Simulation<'t> {
     pub fn into_record(self) -> RunRecord {
         let p = self.car.pose();
         let end = self.end.unwrap_or(EndReason::Timeout);
+        let track = self.track.get();
         RunRecord {
-            track: self.track.name().to_string(),
+            track: track.name().to_string(),
             seed: self.seed,
             distance_m: self.odometer,
-            progress_m: self.frenet.s.clamp(0.0, self.track.length()),
+            progress_m: self.frenet.s.clamp(0.0, track.length()),
             finished: end == EndReason::Finished,
             end,
             end_s: self.frenet.s,
