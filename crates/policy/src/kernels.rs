@@ -214,81 +214,112 @@ pub fn conv_backward(
     s: &ConvShape,
     need_dx: bool,
 ) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    let mut flat = vec![0.0f32; flat_backward_len(s, need_dx)];
+    conv_backward_flat(x, w, dy, s, need_dx, &mut flat);
+    let (nx, nw) = (if need_dx { s.x_len() } else { 0 }, s.w_len());
+    let db = flat.split_off(nx + nw);
+    let dw = flat.split_off(nx);
+    (flat, dw, db)
+}
+
+/// Length of `[dx | dw | db]` (dx empty unless `need_dx`).
+pub fn flat_backward_len(s: &ConvShape, need_dx: bool) -> usize {
+    (if need_dx { s.x_len() } else { 0 }) + s.w_len() + s.k
+}
+
+/// [`conv_backward`] into one zeroed buffer `[dx | dw | db]` of
+/// [`flat_backward_len`], the layout the autograd op hands on: no copy of dx (the
+/// largest gradient of a step) to append the others.
+pub fn conv_backward_flat(
+    x: &[f32],
+    w: &[f32],
+    dy: &[f32],
+    s: &ConvShape,
+    need_dx: bool,
+    flat: &mut [f32],
+) {
     assert_eq!(x.len(), s.x_len());
     assert_eq!(dy.len(), s.y_len());
     let (p, k, kdim) = (s.positions(), s.k, s.kdim());
     let img_in = s.h * s.w * s.c;
-    // Per-image partial weight gradients, reduced in a fixed order afterwards.
-    let partials: Vec<(Vec<f32>, Vec<f32>, Vec<f32>)> = x
-        .par_chunks(img_in)
+    // Per-image partial weight and bias gradients, each written in place, then reduced
+    // in image order: the same sums, in the same order, whatever the thread count.
+    // Buffers are made once per call (im2col scratch once per rayon split), not per
+    // image: fresh zeroed megabytes per image were a fifth of a training step.
+    assert_eq!(flat.len(), flat_backward_len(s, need_dx));
+    let (dw_len, n) = (k * kdim, s.n);
+    let mut pdw = vec![0.0f32; n * dw_len];
+    let mut pdb = vec![0.0f32; n * k];
+    let (dx, rest) = flat.split_at_mut(if need_dx { x.len() } else { 0 });
+    let (dw, db) = rest.split_at_mut(dw_len);
+    let dx_parts: Vec<Option<&mut [f32]>> = if need_dx {
+        dx.chunks_mut(img_in).map(Some).collect()
+    } else {
+        (0..n).map(|_| None).collect()
+    };
+    x.par_chunks(img_in)
         .zip(dy.par_chunks(p * k))
-        .map(|(x_img, dy_img)| {
-            let mut cols = vec![0.0f32; p * kdim];
-            im2col_image(x_img, s, &mut cols);
-            let mut dw = vec![0.0f32; k * kdim];
-            // dw[k x kdim] = dy^T[k x p] * cols[p x kdim]
-            gemm(
-                (k, kdim, p),
-                &mut dw,
-                (kdim, 1),
-                dy_img,
-                (1, k),
-                &cols,
-                (kdim, 1),
-                false,
-            );
-            let mut db = vec![0.0f32; k];
-            for row in dy_img.chunks_exact(k) {
-                for (a, v) in db.iter_mut().zip(row) {
-                    *a += v;
-                }
-            }
-            let mut dx = Vec::new();
-            if need_dx {
-                // dcols[p x kdim] = dy[p x k] * w[k x kdim], then scatter-add (col2im).
+        .zip(pdw.par_chunks_mut(dw_len))
+        .zip(pdb.par_chunks_mut(k))
+        .zip(dx_parts.into_par_iter())
+        .for_each_init(
+            || vec![0.0f32; p * kdim],
+            |cols, ((((x_img, dy_img), dw), db), dx_img)| {
+                im2col_image(x_img, s, cols);
+                // dw[k x kdim] = dy^T[k x p] * cols[p x kdim]
                 gemm(
-                    (p, kdim, k),
-                    &mut cols,
+                    (k, kdim, p),
+                    dw,
                     (kdim, 1),
                     dy_img,
-                    (k, 1),
-                    w,
+                    (1, k),
+                    cols,
                     (kdim, 1),
                     false,
                 );
-                dx = vec![0.0f32; img_in];
-                let (ow, run) = (s.ow(), s.kw * s.c);
-                for oy in 0..s.oh() {
-                    for ox in 0..ow {
-                        let row = &cols[(oy * ow + ox) * kdim..][..kdim];
-                        for ky in 0..s.kh {
-                            let dst = ((oy * s.stride + ky) * s.w + ox * s.stride) * s.c;
-                            for (d, v) in dx[dst..dst + run]
-                                .iter_mut()
-                                .zip(&row[ky * run..(ky + 1) * run])
-                            {
-                                *d += v;
+                for row in dy_img.chunks_exact(k) {
+                    for (a, v) in db.iter_mut().zip(row) {
+                        *a += v;
+                    }
+                }
+                if let Some(dx_img) = dx_img {
+                    // dcols[p x kdim] = dy[p x k] * w[k x kdim], then scatter-add (col2im).
+                    gemm(
+                        (p, kdim, k),
+                        cols,
+                        (kdim, 1),
+                        dy_img,
+                        (k, 1),
+                        w,
+                        (kdim, 1),
+                        false,
+                    );
+                    let (ow, run) = (s.ow(), s.kw * s.c);
+                    for oy in 0..s.oh() {
+                        for ox in 0..ow {
+                            let row = &cols[(oy * ow + ox) * kdim..][..kdim];
+                            for ky in 0..s.kh {
+                                let dst = ((oy * s.stride + ky) * s.w + ox * s.stride) * s.c;
+                                for (d, v) in dx_img[dst..dst + run]
+                                    .iter_mut()
+                                    .zip(&row[ky * run..(ky + 1) * run])
+                                {
+                                    *d += v;
+                                }
                             }
                         }
                     }
                 }
-            }
-            (dx, dw, db)
-        })
-        .collect();
-    let mut dw = vec![0.0f32; k * kdim];
-    let mut db = vec![0.0f32; k];
-    let mut dx = Vec::with_capacity(if need_dx { x.len() } else { 0 });
-    for (pdx, pdw, pdb) in partials {
-        for (a, v) in dw.iter_mut().zip(&pdw) {
+            },
+        );
+    for (part_w, part_b) in pdw.chunks_exact(dw_len).zip(pdb.chunks_exact(k)) {
+        for (a, v) in dw.iter_mut().zip(part_w) {
             *a += v;
         }
-        for (a, v) in db.iter_mut().zip(&pdb) {
+        for (a, v) in db.iter_mut().zip(part_b) {
             *a += v;
         }
-        dx.extend_from_slice(&pdx);
     }
-    (dx, dw, db)
 }
 
 #[cfg(test)]

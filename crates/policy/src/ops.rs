@@ -4,7 +4,9 @@
 use candle_core::backend::BackendStorage;
 use candle_core::{CpuStorage, CustomOp2, CustomOp3, Layout, Shape, Tensor};
 
-use crate::kernels::{ConvShape, conv_backward, conv_forward, elu_backward};
+use crate::kernels::{
+    ConvShape, conv_backward_flat, conv_forward, elu_backward, flat_backward_len,
+};
 
 fn slice<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> candle_core::Result<&'a [f32]> {
     let CpuStorage::F32(v) = s else {
@@ -173,11 +175,9 @@ impl CustomOp3 for ConvBackward {
                 s.y_len()
             );
         }
-        let (mut dx, dw, db) = conv_backward(x, w, dy, &s, self.need_dx);
-        dx.reserve(dw.len() + db.len());
-        dx.extend_from_slice(&dw);
-        dx.extend_from_slice(&db);
-        let n = dx.len();
-        Ok((CpuStorage::F32(dx), Shape::from_dims(&[n])))
+        let mut flat = vec![0.0f32; flat_backward_len(&s, self.need_dx)];
+        conv_backward_flat(x, w, dy, &s, self.need_dx, &mut flat);
+        let n = flat.len();
+        Ok((CpuStorage::F32(flat), Shape::from_dims(&[n])))
     }
 }
