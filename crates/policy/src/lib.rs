@@ -6,12 +6,14 @@
 //!   fused, its weight and input gradients as gemms (no input gradient for the first
 //!   layer), wired into candle's autograd as custom ops. On other devices (the `cuda`
 //!   feature) the model uses candle's stock convolution instead.
+//! - [`adam`]: Adam in one pass per parameter, candle's AdamW arithmetic to the bit.
 //! - [`train`]: Adam (lr 1e-4), batch 50, MSE, L2 1e-4, dropout keep 0.8, seeded split,
 //!   shuffling and masks, validation MSE per epoch.
 //! - [`ewc`]: EWC with per-task anchors and online EWC; output and empirical Fishers.
 //! - [`rehearsal`]: reservoir (Vitter's algorithm R) and FIFO buffers.
 //! - [`checkpoint`]: safetensors weights plus JSON metadata, EWC anchors included.
 
+pub mod adam;
 pub mod checkpoint;
 pub mod error;
 pub mod ewc;

@@ -2,10 +2,11 @@
 //! penalty when there is one.
 
 use candle_core::Tensor;
-use candle_nn::optim::{AdamW, Optimizer, ParamsAdamW};
+use candle_nn::optim::{Optimizer, ParamsAdamW};
 use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
+use crate::adam::Adam;
 use crate::error::{PolicyError, Result};
 use crate::ewc::Ewc;
 use crate::model::{Dropout, FRAME_BYTES, PilotNet, images_to_tensor};
@@ -244,7 +245,7 @@ pub fn train_split(
     let mut train_idx = train_idx;
     let mut shuffle_rng = lanekeep_seed::stream(cfg.seed, "train/shuffle");
     let mut dropout_rng = lanekeep_seed::stream(cfg.seed, "train/dropout");
-    let mut opt = AdamW::new(
+    let mut opt = Adam::new(
         net.vars(),
         ParamsAdamW {
             lr: cfg.learning_rate,
