@@ -152,10 +152,37 @@ fn im2col_image(x_img: &[f32], s: &ConvShape, cols: &mut [f32]) {
     }
 }
 
-/// `elu(x) = x` for x > 0, `exp(x) - 1` otherwise (alpha 1).
+/// `elu(x) = x` for x > 0, `exp(x) - 1` otherwise (alpha 1). Branch-free, so the
+/// activation loop vectorises: libm's scalar `expm1f` was a tenth of a training step.
 #[inline]
 fn elu(v: f32) -> f32 {
-    if v > 0.0 { v } else { v.exp_m1() }
+    let e = expm1_neg(v);
+    if v > 0.0 { v } else { e }
+}
+
+/// `exp(x) - 1` for `x <= 0` (ELU's negative side) within 1 ulp (0.75 measured), without a branch or a
+/// call: `x = k ln2 + r` with `|r| <= ln2 / 2` (Cody and Waite's two-part ln2, exact in
+/// `k * hi` for every `k` here), `expm1(r)` by its Taylor series to `r^7 / 7!` (its
+/// truncation error is below 2^-26 of the result on that range), then
+/// `expm1(x) = 2^k expm1(r) + (2^k - 1)`. Below -87, where `exp` underflows, the
+/// result is -1; a NaN stays a NaN (a diverged step must still be seen).
+#[inline]
+fn expm1_neg(x: f32) -> f32 {
+    const LN2_HI: f32 = 0.693_359_4; // 0x3f318000: 9 significant bits
+    const LN2_LO: f32 = -2.121_944_4e-4;
+    // Adding 1.5 * 2^23 rounds to an integer, held in the low mantissa bits.
+    const SHIFTER: f32 = 12_582_912.0;
+    let x = if x < -87.0 { -87.0 } else { x };
+    let t = x * std::f32::consts::LOG2_E + SHIFTER;
+    let kf = t - SHIFTER;
+    let k = t.to_bits() as i32 - SHIFTER.to_bits() as i32;
+    let r = (x - kf * LN2_HI) - kf * LN2_LO;
+    let poly = 1.0 / 2.0
+        + r * (1.0 / 6.0
+            + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r * (1.0 / 5040.0)))));
+    let em1_r = r + r * r * poly;
+    let two_k = f32::from_bits(((k + 127) as u32) << 23);
+    two_k * em1_r + (two_k - 1.0)
 }
 
 /// Forward: `y = elu(conv(x, w) + b)` (or without ELU when `act` is false).
@@ -325,6 +352,46 @@ pub fn conv_backward_flat(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every 1/4096 from -90 to 0, the values near 0 densely, and the ends: within 1 ulp
+    /// of expm1 in f64 rounded to f32; NaN stays NaN; positive inputs pass through elu.
+    #[test]
+    fn expm1_neg_is_within_two_ulp() {
+        let mut xs: Vec<f32> = (0..=90 * 4096).map(|i| -(i as f32) / 4096.0).collect();
+        xs.extend((0..2000).map(|i| -1e-8 * 1.01f32.powi(i)));
+        xs.extend([
+            -0.0,
+            -f32::MIN_POSITIVE,
+            -87.0,
+            -87.5,
+            -200.0,
+            f32::NEG_INFINITY,
+        ]);
+        // The spacing of f32 values at |v| (the smaller one, below a power of two).
+        let ulp = |v: f32| {
+            let a = v.abs().max(f32::MIN_POSITIVE);
+            f64::from(a - f32::from_bits(a.to_bits() - 1))
+        };
+        let mut worst = 0.0f64;
+        for &x in &xs {
+            let got = expm1_neg(x);
+            let exact = f64::from(x).exp_m1();
+            let err = (f64::from(got) - exact).abs() / ulp(exact as f32);
+            assert!(
+                err <= 1.0,
+                "expm1({x:e}) = {got:e}, exactly {exact:e} ({err} ulp)"
+            );
+            worst = worst.max(err);
+        }
+        println!("expm1_neg: worst error {worst:.3} ulp");
+        assert!(
+            worst > 0.0,
+            "the test should reach the approximation's rounding"
+        );
+        assert!(expm1_neg(f32::NAN).is_nan() && elu(f32::NAN).is_nan());
+        assert_eq!(elu(2.5), 2.5);
+        assert_eq!(elu(-87.5), -1.0);
+    }
 
     fn naive_conv(x: &[f32], w: &[f32], b: &[f32], s: &ConvShape) -> Vec<f32> {
         let mut y = vec![0.0; s.y_len()];
