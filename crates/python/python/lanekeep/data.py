@@ -32,7 +32,8 @@ _COLUMNS = {
 class Dataset(NamedTuple):
     """A dataset in memory."""
 
-    #: (N, 66, 200, 3) uint8 frames, RGB rows, top row first.
+    #: (N, 66, 200, 3) uint8 frames, RGB rows, top row first: a read-only view of the
+    #: bytes read (no second copy of a large dataset); ``frames.copy()`` to write.
     frames: np.ndarray
     #: (N,) float32 steering labels (the expert's command for each frame).
     labels: np.ndarray
