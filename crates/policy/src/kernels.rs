@@ -160,8 +160,8 @@ fn elu(v: f32) -> f32 {
     if v > 0.0 { v } else { e }
 }
 
-/// `exp(x) - 1` for `x <= 0` (ELU's negative side) within 1 ulp (0.75 measured), without a branch or a
-/// call: `x = k ln2 + r` with `|r| <= ln2 / 2` (Cody and Waite's two-part ln2, exact in
+/// `exp(x) - 1` for `x <= 0` (ELU's negative side) within 1 ulp (0.75 measured), with
+/// no branch or call: `x = k ln2 + r` with `|r| <= ln2 / 2` (Cody and Waite's two-part ln2, exact in
 /// `k * hi` for every `k` here), `expm1(r)` by its Taylor series to `r^7 / 7!` (its
 /// truncation error is below 2^-26 of the result on that range), then
 /// `expm1(x) = 2^k expm1(r) + (2^k - 1)`. Below -87, where `exp` underflows, the
@@ -272,7 +272,8 @@ pub fn conv_backward_flat(
     // Per-image partial weight and bias gradients, each written in place, then reduced
     // in image order: the same sums, in the same order, whatever the thread count.
     // Buffers are made once per call (im2col scratch once per rayon split), not per
-    // image: fresh zeroed megabytes per image were a fifth of a training step.
+    // image: with the copy of dx that appended dw and db, fresh zeroed megabytes per
+    // image cost 12 % of training throughput (`bench policy`, 2 threads).
     assert_eq!(flat.len(), flat_backward_len(s, need_dx));
     let (dw_len, n) = (k * kdim, s.n);
     let mut pdw = vec![0.0f32; n * dw_len];
