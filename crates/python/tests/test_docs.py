@@ -1,5 +1,6 @@
 """The README's Python DAgger loop and the numpy example run as written."""
 
+import os
 import re
 import subprocess
 import sys
@@ -18,8 +19,10 @@ def _readme_python_block():
 def test_the_readme_dagger_loop_runs_and_learns(tmp_path):
     code = _readme_python_block()
     assert len([l for l in code.splitlines() if l.strip()]) <= 16
+    # One BLAS thread: the least-squares fit then sums in one order on every machine.
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
     r = subprocess.run(
-        [sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True
+        [sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, env=env
     )
     assert r.returncode == 0, r.stderr
     lines = r.stdout.splitlines()
