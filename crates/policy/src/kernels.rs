@@ -131,11 +131,49 @@ pub fn linear_forward(
     (m, k, n): (usize, usize, usize),
 ) -> Vec<f32> {
     let mut y = vec![0.0; m * n];
+    linear_forward_into(x, w, bias, (m, k, n), &mut y);
+    y
+}
+
+/// [`linear_forward`] into `y[m x n]` (its old values are overwritten).
+pub fn linear_forward_into(
+    x: &[f32],
+    w: &[f32],
+    bias: &[f32],
+    (m, k, n): (usize, usize, usize),
+    y: &mut [f32],
+) {
+    assert_eq!(y.len(), m * n);
     for row in y.chunks_exact_mut(n) {
         row.copy_from_slice(bias);
     }
-    gemm((m, n, k), &mut y, (n, 1), x, (k, 1), w, (1, k), true);
-    y
+    gemm((m, n, k), y, (n, 1), x, (k, 1), w, (1, k), true);
+}
+
+/// The two gradients of a dense layer `y = x w^T + b` given `dy[m x n]`: `dw[n x k] =
+/// dy^T x` and `db[n]`, the column sums of `dy` in row order (both overwritten), and,
+/// when `dx` is given, `dx[m x k] = dy w` (overwritten).
+pub fn linear_backward_into(
+    x: &[f32],
+    w: &[f32],
+    dy: &[f32],
+    (m, k, n): (usize, usize, usize),
+    (dw, db): (&mut [f32], &mut [f32]),
+    dx: Option<&mut [f32]>,
+) {
+    assert_eq!((x.len(), w.len(), dy.len()), (m * k, n * k, m * n));
+    assert_eq!((dw.len(), db.len()), (n * k, n));
+    gemm((n, k, m), dw, (k, 1), dy, (1, n), x, (k, 1), false);
+    db.fill(0.0);
+    for row in dy.chunks_exact(n) {
+        for (a, v) in db.iter_mut().zip(row) {
+            *a += v;
+        }
+    }
+    if let Some(dx) = dx {
+        assert_eq!(dx.len(), m * k);
+        gemm((m, k, n), dx, (k, 1), dy, (n, 1), w, (k, 1), false);
+    }
 }
 
 fn im2col_image(x_img: &[f32], s: &ConvShape, cols: &mut [f32]) {
@@ -187,12 +225,19 @@ fn expm1_neg(x: f32) -> f32 {
 
 /// Forward: `y = elu(conv(x, w) + b)` (or without ELU when `act` is false).
 pub fn conv_forward(x: &[f32], w: &[f32], b: &[f32], s: &ConvShape, act: bool) -> Vec<f32> {
+    let mut y = vec![0.0f32; s.y_len()];
+    conv_forward_into(x, w, b, s, act, &mut y);
+    y
+}
+
+/// [`conv_forward`] into `y` of [`ConvShape::y_len`] (its old values are overwritten).
+pub fn conv_forward_into(x: &[f32], w: &[f32], b: &[f32], s: &ConvShape, act: bool, y: &mut [f32]) {
     assert_eq!(x.len(), s.x_len());
     assert_eq!(w.len(), s.w_len());
     assert_eq!(b.len(), s.k);
+    assert_eq!(y.len(), s.y_len());
     let (p, k, kdim) = (s.positions(), s.k, s.kdim());
     let img_in = s.h * s.w * s.c;
-    let mut y = vec![0.0f32; s.y_len()];
     y.par_chunks_mut(p * k)
         .zip(x.par_chunks(img_in))
         .for_each_init(
@@ -219,16 +264,44 @@ pub fn conv_forward(x: &[f32], w: &[f32], b: &[f32], s: &ConvShape, act: bool) -
                 }
             },
         );
-    y
+}
+
+/// `elu` in place, for the dense layers of the training step.
+pub fn elu_in_place(v: &mut [f32]) {
+    for v in v {
+        *v = elu(*v);
+    }
 }
 
 /// Gradient through the ELU, from its output: `g * (y > 0 ? 1 : y + 1)`.
 pub fn elu_backward(y: &[f32], g: &[f32]) -> Vec<f32> {
     assert_eq!(y.len(), g.len());
-    y.iter()
-        .zip(g)
-        .map(|(&y, &g)| if y > 0.0 { g } else { g * (y + 1.0) })
-        .collect()
+    y.iter().zip(g).map(|(&y, &g)| elu_grad(y, g)).collect()
+}
+
+/// [`elu_backward`] in place: `g` becomes the gradient before the activation. Large
+/// buffers (a convolution's output) are split over the rayon pool; each element's
+/// result is the same either way.
+pub fn elu_backward_in_place(y: &[f32], g: &mut [f32]) {
+    assert_eq!(y.len(), g.len());
+    const CHUNK: usize = 1 << 15;
+    let run = |g: &mut [f32], y: &[f32]| {
+        for (g, &y) in g.iter_mut().zip(y) {
+            *g = elu_grad(y, *g);
+        }
+    };
+    if g.len() <= CHUNK {
+        run(g, y);
+    } else {
+        g.par_chunks_mut(CHUNK)
+            .zip(y.par_chunks(CHUNK))
+            .for_each(|(g, y)| run(g, y));
+    }
+}
+
+#[inline]
+fn elu_grad(y: f32, g: f32) -> f32 {
+    if y > 0.0 { g } else { g * (y + 1.0) }
 }
 
 /// Gradients of a convolution given `dy` (the gradient of its pre-activation output):
@@ -254,9 +327,9 @@ pub fn flat_backward_len(s: &ConvShape, need_dx: bool) -> usize {
     (if need_dx { s.x_len() } else { 0 }) + s.w_len() + s.k
 }
 
-/// [`conv_backward`] into one zeroed buffer `[dx | dw | db]` of
-/// [`flat_backward_len`], the layout the autograd op hands on: no copy of dx (the
-/// largest gradient of a step) to append the others.
+/// [`conv_backward`] into one buffer `[dx | dw | db]` of [`flat_backward_len`], the
+/// layout the autograd op hands on: no copy of dx (the largest gradient of a step) to
+/// append the others. Every value of `flat` is overwritten.
 pub fn conv_backward_flat(
     x: &[f32],
     w: &[f32],
@@ -264,6 +337,28 @@ pub fn conv_backward_flat(
     s: &ConvShape,
     need_dx: bool,
     flat: &mut [f32],
+) {
+    conv_backward_into(x, w, dy, s, need_dx, flat, &mut ConvScratch::default());
+}
+
+/// The per-image partial weight and bias gradients of [`conv_backward_into`], kept by
+/// a caller that runs many steps so that they are not allocated (and their pages
+/// faulted in) again every step.
+#[derive(Debug, Default)]
+pub struct ConvScratch {
+    pdw: Vec<f32>,
+    pdb: Vec<f32>,
+}
+
+/// [`conv_backward_flat`] with its scratch buffers supplied.
+pub fn conv_backward_into(
+    x: &[f32],
+    w: &[f32],
+    dy: &[f32],
+    s: &ConvShape,
+    need_dx: bool,
+    flat: &mut [f32],
+    scratch: &mut ConvScratch,
 ) {
     assert_eq!(x.len(), s.x_len());
     assert_eq!(dy.len(), s.y_len());
@@ -276,8 +371,15 @@ pub fn conv_backward_flat(
     // image cost 12 % of training throughput (`bench policy`, 2 threads).
     assert_eq!(flat.len(), flat_backward_len(s, need_dx));
     let (dw_len, n) = (k * kdim, s.n);
-    let mut pdw = vec![0.0f32; n * dw_len];
-    let mut pdb = vec![0.0f32; n * k];
+    // Every partial is overwritten below (the weight gemm does not accumulate, the bias
+    // sums are zeroed first), so growing is all these need.
+    if scratch.pdw.len() < n * dw_len {
+        scratch.pdw.resize(n * dw_len, 0.0);
+    }
+    if scratch.pdb.len() < n * k {
+        scratch.pdb.resize(n * k, 0.0);
+    }
+    let (pdw, pdb) = (&mut scratch.pdw[..n * dw_len], &mut scratch.pdb[..n * k]);
     let (dx, rest) = flat.split_at_mut(if need_dx { x.len() } else { 0 });
     let (dw, db) = rest.split_at_mut(dw_len);
     let dx_parts: Vec<Option<&mut [f32]>> = if need_dx {
@@ -305,6 +407,7 @@ pub fn conv_backward_flat(
                     (kdim, 1),
                     false,
                 );
+                db.fill(0.0);
                 for row in dy_img.chunks_exact(k) {
                     for (a, v) in db.iter_mut().zip(row) {
                         *a += v;
@@ -322,6 +425,7 @@ pub fn conv_backward_flat(
                         (kdim, 1),
                         false,
                     );
+                    dx_img.fill(0.0);
                     let (ow, run) = (s.ow(), s.kw * s.c);
                     for oy in 0..s.oh() {
                         for ox in 0..ow {
@@ -340,6 +444,10 @@ pub fn conv_backward_flat(
                 }
             },
         );
+    // `0.0 + v` for the first image, as the sums into a zeroed buffer always were (it
+    // turns -0 into +0, so the bits are those of every earlier version).
+    dw.fill(0.0);
+    db.fill(0.0);
     for (part_w, part_b) in pdw.chunks_exact(dw_len).zip(pdb.chunks_exact(k)) {
         for (a, v) in dw.iter_mut().zip(part_w) {
             *a += v;
