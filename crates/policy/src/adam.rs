@@ -47,6 +47,102 @@ fn with_values<T>(t: &Tensor, f: impl FnOnce(&[f32]) -> T) -> candle_core::Resul
     }
 }
 
+/// One step's constants, as candle computes them: in f64, then cast to f32 where its
+/// tensor-by-scalar ops (`affine(mul, add)`: `v * mul + add` in f32) use them.
+#[derive(Debug, Clone, Copy)]
+struct StepConsts {
+    b1: f32,
+    omb1: f32,
+    b2: f32,
+    omb2: f32,
+    sm: f32,
+    sv: f32,
+    decay: f32,
+    eps: f32,
+    lr: f32,
+}
+
+impl StepConsts {
+    /// The constants of step `t` (from 1).
+    fn new(params: &ParamsAdamW, t: usize) -> Self {
+        let (lr, beta1, beta2) = (params.lr, params.beta1, params.beta2);
+        let lr_lambda = lr * params.weight_decay;
+        let scale_m = 1f64 / (1f64 - beta1.powi(t as i32));
+        let scale_v = 1f64 / (1f64 - beta2.powi(t as i32));
+        let f = |x: f64| x as f32;
+        Self {
+            b1: f(beta1),
+            omb1: f(1.0 - beta1),
+            b2: f(beta2),
+            omb2: f(1.0 - beta2),
+            sm: f(scale_m),
+            sv: f(scale_v),
+            decay: f(1f64 - lr_lambda),
+            eps: f(params.eps),
+            lr: f(lr),
+        }
+    }
+
+    /// One parameter's update in place, with its gradient and moments.
+    fn update(&self, theta: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
+        assert!(theta.len() == g.len() && g.len() == m.len() && m.len() == v.len());
+        let c = *self;
+        for (((t, &g), m), v) in theta.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
+            // candle: next_m = m * beta1 + g * (1 - beta1), and so on; every
+            // `+ 0.0` is an `affine(mul, 0)` of candle's (it turns -0 into +0).
+            let next_m = (*m * c.b1 + 0.0) + (g * c.omb1 + 0.0);
+            let next_v = (*v * c.b2 + 0.0) + ((g * g) * c.omb2 + 0.0);
+            let m_hat = next_m * c.sm + 0.0;
+            let v_hat = next_v * c.sv + 0.0;
+            let theta = *t * c.decay + 0.0;
+            let adjusted = m_hat / (v_hat.sqrt() * 1.0 + c.eps);
+            *t = theta - (adjusted * c.lr + 0.0);
+            *m = next_m;
+            *v = next_v;
+        }
+    }
+}
+
+/// The same Adam over parameters held as plain vectors (the fused training step's).
+#[derive(Debug)]
+pub(crate) struct SliceAdam {
+    params: ParamsAdamW,
+    step_t: usize,
+    m: Vec<Vec<f32>>,
+    v: Vec<Vec<f32>>,
+}
+
+impl SliceAdam {
+    /// Zero moments for parameters of these lengths.
+    pub(crate) fn new(lens: impl IntoIterator<Item = usize>, params: ParamsAdamW) -> Self {
+        let (m, v) = lens
+            .into_iter()
+            .map(|n| (vec![0.0; n], vec![0.0; n]))
+            .unzip();
+        Self {
+            params,
+            step_t: 0,
+            m,
+            v,
+        }
+    }
+
+    /// One step: every parameter moved by its gradient.
+    pub(crate) fn step(&mut self, theta: &mut [Vec<f32>], grads: &[Vec<f32>]) {
+        assert!(theta.len() == self.m.len() && grads.len() == self.m.len());
+        self.step_t += 1;
+        let c = StepConsts::new(&self.params, self.step_t);
+        for (((t, g), m), v) in theta
+            .iter_mut()
+            .zip(grads)
+            .zip(self.m.iter_mut())
+            .zip(self.v.iter_mut())
+        {
+            c.update(t, g, m, v);
+        }
+    }
+}
+
 impl Optimizer for Adam {
     type Config = ParamsAdamW;
 
@@ -83,21 +179,7 @@ impl Optimizer for Adam {
             } => (slots, step_t, params),
         };
         *step_t += 1;
-        // Every constant as candle computes it: in f64, then cast to f32 where its
-        // tensor-by-scalar ops (`affine(mul, add)`: `v * mul + add` in f32) use it.
-        let (lr, beta1, beta2) = (params.lr, params.beta1, params.beta2);
-        let lr_lambda = lr * params.weight_decay;
-        let scale_m = 1f64 / (1f64 - beta1.powi(*step_t as i32));
-        let scale_v = 1f64 / (1f64 - beta2.powi(*step_t as i32));
-        let f = |x: f64| x as f32;
-        let (b1, omb1, b2, omb2) = (f(beta1), f(1.0 - beta1), f(beta2), f(1.0 - beta2));
-        let (sm, sv, decay, eps, lrf) = (
-            f(scale_m),
-            f(scale_v),
-            f(1f64 - lr_lambda),
-            f(params.eps),
-            f(lr),
-        );
+        let c = StepConsts::new(params, *step_t);
         for slot in slots.iter_mut() {
             let Some(g) = grads.get(&slot.var) else {
                 continue;
@@ -105,25 +187,8 @@ impl Optimizer for Adam {
             let g = g.contiguous()?;
             let next = with_values(&g, |g| {
                 with_values(slot.var.as_tensor(), |theta| {
-                    let mut out = Vec::with_capacity(theta.len());
-                    for (((&g, &t), m), v) in g
-                        .iter()
-                        .zip(theta)
-                        .zip(slot.m.iter_mut())
-                        .zip(slot.v.iter_mut())
-                    {
-                        // candle: next_m = m * beta1 + g * (1 - beta1), and so on; every
-                        // `+ 0.0` is an `affine(mul, 0)` of candle's (it turns -0 into +0).
-                        let next_m = (*m * b1 + 0.0) + (g * omb1 + 0.0);
-                        let next_v = (*v * b2 + 0.0) + ((g * g) * omb2 + 0.0);
-                        let m_hat = next_m * sm + 0.0;
-                        let v_hat = next_v * sv + 0.0;
-                        let theta = t * decay + 0.0;
-                        let adjusted = m_hat / (v_hat.sqrt() * 1.0 + eps);
-                        out.push(theta - (adjusted * lrf + 0.0));
-                        *m = next_m;
-                        *v = next_v;
-                    }
+                    let mut out = theta.to_vec();
+                    c.update(&mut out, g, &mut slot.m, &mut slot.v);
                     out
                 })
             })??;

@@ -7,6 +7,8 @@
 //!   layer), wired into candle's autograd as custom ops. On other devices (the `cuda`
 //!   feature) the model uses candle's stock convolution instead.
 //! - [`adam`]: Adam in one pass per parameter, candle's AdamW arithmetic to the bit.
+//! - [`step`]: the CPU training step (forward, loss, backward, L2, EWC, Adam) in buffers
+//!   kept across steps; candle's autograd is its reference and trains on other devices.
 //! - [`train`]: Adam (lr 1e-4), batch 50, MSE, L2 1e-4, dropout keep 0.8, seeded split,
 //!   shuffling and masks, validation MSE per epoch.
 //! - [`ewc`]: EWC with per-task anchors and online EWC; output and empirical Fishers.
@@ -21,6 +23,7 @@ pub mod kernels;
 pub mod model;
 pub mod ops;
 pub mod rehearsal;
+pub mod step;
 pub mod train;
 
 pub use checkpoint::{Checkpoint, checkpoint_from_bytes, load_checkpoint, save_checkpoint};

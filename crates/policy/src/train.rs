@@ -10,6 +10,7 @@ use crate::adam::Adam;
 use crate::error::{PolicyError, Result};
 use crate::ewc::Ewc;
 use crate::model::{Dropout, FRAME_BYTES, PilotNet, images_to_tensor};
+use crate::step::FusedTrainer;
 
 /// Training settings (defaults: the thesis's table A.1).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -245,14 +246,18 @@ pub fn train_split(
     let mut train_idx = train_idx;
     let mut shuffle_rng = lanekeep_seed::stream(cfg.seed, "train/shuffle");
     let mut dropout_rng = lanekeep_seed::stream(cfg.seed, "train/dropout");
-    let mut opt = Adam::new(
-        net.vars(),
-        ParamsAdamW {
-            lr: cfg.learning_rate,
-            weight_decay: 0.0,
-            ..ParamsAdamW::default()
-        },
-    )?;
+    let adam = ParamsAdamW {
+        lr: cfg.learning_rate,
+        weight_decay: 0.0,
+        ..ParamsAdamW::default()
+    };
+    // On the CPU the whole step runs in reused buffers (step.rs); elsewhere candle's
+    // autograd and optimiser train, and they are the tests' reference.
+    let mut fused = FusedTrainer::new(net, adam.clone(), cfg.l2, ewc)?;
+    let mut opt = match fused {
+        Some(_) => None,
+        None => Some(Adam::new(net.vars(), adam)?),
+    };
     let weights: Vec<Tensor> = net
         .params()
         .iter()
@@ -277,6 +282,26 @@ pub fn train_split(
         let mut penalised = false;
         for (b, chunk) in train_idx.chunks(cfg.batch_size).enumerate() {
             let (f, l) = data.batch(chunk);
+            if let Some(ft) = fused.as_mut() {
+                let loss = ft.step(&f, &l, cfg.keep_prob, &mut dropout_rng)?;
+                if let Some(p) = loss.penalty {
+                    penalty_sum += f64::from(p) * chunk.len() as f64;
+                    penalised = true;
+                }
+                loss_sum += f64::from(loss.total) * chunk.len() as f64;
+                if !loss.total.is_finite() {
+                    ft.write_back(net)?;
+                    return Err(PolicyError::Diverged {
+                        epoch,
+                        batch: b + 1,
+                        value: loss.total,
+                    });
+                }
+                sum += f64::from(loss.mse) * chunk.len() as f64;
+                step += 1;
+                progress(step, total);
+                continue;
+            }
             let x = images_to_tensor(&f, net.device())?;
             let y = Tensor::from_vec(l, chunk.len(), net.device())?;
             let pred = net.forward(
@@ -309,10 +334,15 @@ pub fn train_split(
                     value,
                 });
             }
-            opt.backward_step(&loss)?;
+            opt.as_mut()
+                .expect("candle's optimiser wherever the fused step is not")
+                .backward_step(&loss)?;
             sum += f64::from(mse.to_scalar::<f32>()?) * chunk.len() as f64;
             step += 1;
             progress(step, total);
+        }
+        if let Some(ft) = &fused {
+            ft.write_back(net)?;
         }
         report.train_mse.push(sum / train_idx.len() as f64);
         if penalised {
