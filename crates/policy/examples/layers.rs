@@ -1,0 +1,138 @@
+//! Where a training step goes, layer by layer: each PilotNet convolution's forward and
+//! backward at batch 50, timed alone (median of repeats) with its GFLOP/s, next to a
+//! whole training step. `cargo run --release -p lanekeep-policy --example layers [threads]`.
+
+use std::time::Instant;
+
+use candle_core::{Device, Tensor};
+use candle_nn::optim::ParamsAdamW;
+use lanekeep_policy::kernels::{ConvShape, conv_backward_flat, conv_forward, flat_backward_len};
+use lanekeep_policy::step::FusedTrainer;
+use lanekeep_policy::{Architecture, Dropout, FRAME_BYTES, PilotNet, images_to_tensor};
+use rand::SeedableRng;
+
+fn median_ms(repeat: usize, mut f: impl FnMut()) -> f64 {
+    f();
+    let mut t: Vec<f64> = (0..repeat)
+        .map(|_| {
+            let t0 = Instant::now();
+            f();
+            t0.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[t.len() / 2]
+}
+
+fn data(len: usize) -> Vec<f32> {
+    (0..len)
+        .map(|i| ((i * 7919) % 1000) as f32 / 1000.0 - 0.5)
+        .collect()
+}
+
+fn main() {
+    let threads: usize = std::env::args()
+        .nth(1)
+        .map_or(2, |a| a.parse().expect("threads: a number"));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("pool");
+    pool.install(|| {
+        let n = 50;
+        let arch = Architecture::default();
+        if std::env::var_os("LAYERS_FUSED_ONLY").is_some() {
+            let net = PilotNet::new(arch, 1, &Device::Cpu).expect("net");
+            let frames: Vec<u8> = (0..n * FRAME_BYTES).map(|i| (i % 251) as u8).collect();
+            let mut ft = FusedTrainer::new(&net, ParamsAdamW::default(), 1e-4, None)
+                .expect("trainer")
+                .expect("the CPU has the fused step");
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+            let ms = median_ms(31, || {
+                std::hint::black_box(ft.step(&frames, &[0.1; 50], 0.8, &mut rng).expect("step"));
+            });
+            println!("fused step {ms:.2} ms");
+            return;
+        }
+        let (mut h, mut w, mut c) = (66, 200, 3);
+        let mut total = 0.0;
+        println!("{threads} thread(s), batch {n}");
+        println!("layer      shape                 fwd ms  GFLOP/s   bwd ms  GFLOP/s");
+        for (i, conv) in arch.convs.iter().enumerate() {
+            let s = ConvShape {
+                n,
+                h,
+                w,
+                c,
+                k: conv.filters,
+                kh: conv.kernel,
+                kw: conv.kernel,
+                stride: conv.stride,
+            };
+            let (x, wt, b) = (data(s.x_len()), data(s.w_len()), data(s.k));
+            let dy = data(s.y_len());
+            let macs = (s.n * s.positions() * s.k * s.kdim()) as f64;
+            let fwd = median_ms(7, || {
+                std::hint::black_box(conv_forward(&x, &wt, &b, &s, true));
+            });
+            let need_dx = i > 0;
+            let mut flat = vec![0.0f32; flat_backward_len(&s, need_dx)];
+            let bwd = median_ms(7, || {
+                flat.fill(0.0);
+                conv_backward_flat(&x, &wt, &dy, &s, need_dx, &mut flat);
+            });
+            let bwd_macs = macs * if need_dx { 2.0 } else { 1.0 };
+            println!(
+                "conv{}  {:>3}x{:<3}x{:<2} -> {:>2}x{:<3}x{:<2} {fwd:7.2} {:8.1} {bwd:8.2} {:8.1}",
+                i + 1,
+                h,
+                w,
+                c,
+                s.oh(),
+                s.ow(),
+                s.k,
+                2.0 * macs / fwd / 1e6,
+                2.0 * bwd_macs / bwd / 1e6
+            );
+            total += fwd + bwd;
+            (h, w, c) = (s.oh(), s.ow(), s.k);
+        }
+        let dev = Device::Cpu;
+        let net = PilotNet::new(arch, 1, &dev).expect("net");
+        let frames: Vec<u8> = (0..n * FRAME_BYTES).map(|i| (i % 251) as u8).collect();
+        let x = images_to_tensor(&frames, &dev).expect("input");
+        let y = Tensor::zeros(n, candle_core::DType::F32, &dev).expect("labels");
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let step = median_ms(7, || {
+            let p = net
+                .forward(
+                    &x,
+                    Some(Dropout {
+                        keep: 0.8,
+                        rng: &mut rng,
+                    }),
+                )
+                .expect("forward");
+            let loss = (p - &y)
+                .and_then(|d| d.sqr())
+                .and_then(|d| d.mean_all())
+                .expect("loss");
+            std::hint::black_box(loss.backward().expect("backward"));
+        });
+        let labels = vec![0.1f32; n];
+        let mut ft = FusedTrainer::new(&net, ParamsAdamW::default(), 1e-4, None)
+            .expect("trainer")
+            .expect("the CPU has the fused step");
+        let fused = median_ms(7, || {
+            std::hint::black_box(ft.step(&frames, &labels, 0.8, &mut rng).expect("step"));
+        });
+        println!(
+            "convolutions alone {total:.2} ms; forward + backward step {step:.2} ms through candle, \
+             {fused:.2} ms fused (Adam included)"
+        );
+        println!(
+            "the rest (dense layers, dropout, loss, candle's graph and gradient sums) {:.2} ms",
+            step - total
+        );
+    });
+}
