@@ -1,6 +1,8 @@
 //! Where a training step goes, layer by layer: each PilotNet convolution's forward and
 //! backward at batch 50, timed alone (median of repeats) with its GFLOP/s, next to a
-//! whole training step. `cargo run --release -p lanekeep-policy --example layers [threads]`.
+//! whole training step through candle and through the fused step (step.rs).
+//! `cargo run --release -p lanekeep-policy --example layers [threads]`; with
+//! `LAYERS_FUSED_ONLY=1` it times only the fused step (31 repeats), for `perf record`.
 
 use std::time::Instant;
 
