@@ -8,7 +8,7 @@
 //! call. The arithmetic is the model's: the same convolution kernels, the dense layers as
 //! gemms, the same dropout draws from the same stream, and the loss
 //! `mean((y - label)^2) + l2 / 2 * sum(w^2) + EWC`. The gradients equal candle's autograd
-//! within float32 round-off (`tests/policy.rs`), not bit for bit: sums go in another
+//! within float32 round-off (`tests/fused_step.rs`), not bit for bit: sums go in another
 //! order. Every reduction has one order whatever the thread count (convolutions image by
 //! image, then reduced in image order; the dense layers single-threaded), so results do
 //! not depend on it.
