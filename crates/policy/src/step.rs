@@ -73,6 +73,17 @@ pub struct FusedTrainer {
     pred: Vec<f32>,
 }
 
+/// The input of dense layer `i` (the output layer is `i == hidden.len()`): the
+/// convolutions' features for the first, the previous layer's output after dropout for
+/// the others.
+fn dense_input<'a>(acts: &'a [Vec<f32>], dropped: &'a [Vec<f32>], i: usize) -> &'a [f32] {
+    if i == 0 {
+        acts.last().expect("the network has a convolution")
+    } else {
+        &dropped[i - 1]
+    }
+}
+
 fn values(t: &Tensor) -> Result<Vec<f32>> {
     Ok(t.to_dtype(DType::F32)?.flatten_all()?.to_vec1::<f32>()?)
 }
@@ -284,11 +295,7 @@ impl FusedTrainer {
         let mut fan_in = self.features;
         for (i, &width) in self.hidden.iter().enumerate() {
             let p = 2 * (nconv + i);
-            let input = if i == 0 {
-                &self.acts[nconv - 1]
-            } else {
-                &self.dropped[i - 1]
-            };
+            let input = dense_input(&self.acts, &self.dropped, i);
             linear_forward_into(
                 input,
                 &self.theta[p],
@@ -312,11 +319,7 @@ impl FusedTrainer {
             fan_in = width;
         }
         let po = 2 * (nconv + nhid);
-        let last = if nhid == 0 {
-            &self.acts[nconv - 1]
-        } else {
-            &self.dropped[nhid - 1]
-        };
+        let last = dense_input(&self.acts, &self.dropped, nhid);
         linear_forward_into(
             last,
             &self.theta[po],
@@ -382,11 +385,7 @@ impl FusedTrainer {
             .map(|(p, y)| 2.0 * (p - y) / n as f32)
             .collect();
         let (gw, rest) = self.grads.split_at_mut(po + 1);
-        let last_in = if nhid == 0 {
-            &self.acts[nconv - 1]
-        } else {
-            &self.dropped[nhid - 1]
-        };
+        let last_in = dense_input(&self.acts, &self.dropped, nhid);
         let upstream = if nhid == 0 {
             &mut self.dfeat
         } else {
@@ -415,11 +414,7 @@ impl FusedTrainer {
                 *d *= m;
             }
             elu_backward_in_place(&self.hid[i], d);
-            let input = if i == 0 {
-                &self.acts[nconv - 1]
-            } else {
-                &self.dropped[i - 1]
-            };
+            let input = dense_input(&self.acts, &self.dropped, i);
             let (gw, gb) = self.grads[p..p + 2].split_at_mut(1);
             let dx = if i == 0 {
                 &mut self.dfeat
