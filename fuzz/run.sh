@@ -13,12 +13,6 @@
 set -euo pipefail
 cd "$(dirname "$0")"
 secs=${1:-30}
-# cargo-fuzz passes flags that only nightly compilers take unasked; the one toolchain here
-# is stable, which takes them with this.
-export RUSTC_BOOTSTRAP=1
-if ! command -v cargo-fuzz >/dev/null; then
-  cargo install cargo-fuzz --locked --version 0.13.2
-fi
 targets=(track config sweep manifest checkpoint)
 declare -A seeds=(
   [track]="../tracks ../tracks/extrapolation ../tests/fixtures"
@@ -27,17 +21,29 @@ declare -A seeds=(
   [manifest]="seeds/manifest"
   [checkpoint]="seeds/checkpoint"
 )
-echo "== cargo fuzz build (${targets[*]})"
-cargo fuzz build --sanitizer none --release
+# The build `cargo fuzz build --sanitizer none --release` makes, without installing
+# cargo-fuzz (compiling it from source was minutes of every CI run): libFuzzer's
+# coverage instrumentation (SanitizerCoverage: inline 8-bit counters, the PC table,
+# compare tracing, stack depth) and `--cfg fuzzing`, all stable flags. The explicit
+# host target keeps them off build scripts and proc macros, as cargo-fuzz does.
+triple=$(rustc -vV | sed -n 's/^host: //p')
+export RUSTFLAGS="-Cpasses=sancov-module -Cllvm-args=-sanitizer-coverage-level=4 \
+-Cllvm-args=-sanitizer-coverage-inline-8bit-counters -Cllvm-args=-sanitizer-coverage-pc-table \
+-Cllvm-args=-sanitizer-coverage-trace-compares -Cllvm-args=-sanitizer-coverage-stack-depth \
+--cfg fuzzing"
+echo "== cargo build (fuzz targets: ${targets[*]})"
+cargo build --release --locked --target "$triple" --bins
+bin=target/$triple/release
 scratch=target/corpus
 status=0
 for t in "${targets[@]}"; do
-  mkdir -p "$scratch/$t"
+  mkdir -p "$scratch/$t" "artifacts/$t"
   echo "== fuzz $t for ${secs} s"
   log="$scratch/$t.log"
-  if ! cargo fuzz run --sanitizer none --release "$t" "$scratch/$t" ${seeds[$t]} -- \
-      -max_total_time="$secs" -rss_limit_mb=2048 -malloc_limit_mb=1024 -max_len=65536 \
-      -timeout=10 -print_final_stats=1 >"$log" 2>&1; then
+  # shellcheck disable=SC2086 # the seed folders are words
+  if ! "$bin/$t" -artifact_prefix="artifacts/$t/" -max_total_time="$secs" -rss_limit_mb=2048 \
+      -malloc_limit_mb=1024 -max_len=65536 -timeout=10 -print_final_stats=1 \
+      "$scratch/$t" ${seeds[$t]} >"$log" 2>&1; then
     tail -40 "$log" >&2
     echo "fuzz target $t failed; the input is in fuzz/artifacts/$t/" >&2
     status=1
