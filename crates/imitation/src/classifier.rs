@@ -97,7 +97,7 @@ pub fn train_classifier(
     previous: Option<PilotNet>,
     init_seed: u64,
     cfg: &TrainConfig,
-    progress: impl FnMut(usize, usize),
+    progress: impl FnMut(usize, usize) + Send,
 ) -> Result<(SafetyClassifier, ClassifierReport)> {
     let targets = safety_targets(policy, data, tau)?;
     let unsafe_share =

@@ -1,6 +1,7 @@
 //! Lanes: work items (an experiment's algorithms, a sweep's jobs), each inside its own
-//! rayon pool with its own thread budget (for an experiment's algorithms, re-sized at
-//! every iteration to the lanes still busy: [`run_shared`]), so two trainings side by
+//! rayon pool with its own thread budget (for an experiment's algorithms, re-sized to the
+//! lanes still busy at every iteration, evaluation and training epoch: [`run_shared`]
+//! and [`Share`]'s [`lanekeep_policy::EpochPool`]), so two trainings side by
 //! side never compete for one pool's threads (with one shared pool, a thread waiting
 //! inside one training steals the other's work, and neither gets a core of its own).
 //!
@@ -90,6 +91,14 @@ impl Share<'_> {
     /// Runs `f` in a pool of [`Share::threads`] threads.
     pub fn install<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
         in_pool(self.threads(), f)
+    }
+}
+
+/// A training's epochs, each in the lane's share of the threads when it begins: a
+/// training that outlasts the other lanes' work gets their threads for the rest.
+impl lanekeep_policy::EpochPool for Share<'_> {
+    fn run(&self, epoch: &mut (dyn FnMut() + Send)) {
+        self.install(epoch);
     }
 }
 
@@ -192,5 +201,74 @@ mod tests {
         });
         assert_eq!(out[1].1, 2, "{out:?}");
         assert!(out[0].0 <= 2 && out[1].0 <= 2, "{out:?}");
+    }
+
+    /// A training that outlasts the other lane gets both threads from its next epoch on,
+    /// not only from its next iteration.
+    #[test]
+    fn a_training_that_outlasts_the_other_lanes_gets_their_threads_at_its_next_epoch() {
+        use lanekeep_policy::model::ConvSpec;
+        use lanekeep_policy::{Architecture, Examples, FRAME_BYTES, PilotNet, TrainConfig};
+        use std::sync::atomic::AtomicBool;
+        let arch = Architecture {
+            name: "tiny".into(),
+            convs: vec![ConvSpec {
+                filters: 2,
+                kernel: 6,
+                stride: 6,
+            }],
+            hidden: vec![3],
+            normalisation: "x / 127.5 - 1".into(),
+        };
+        let net = PilotNet::new(arch, 3, &candle_core::Device::Cpu).unwrap();
+        let frames: Vec<u8> = (0..4 * FRAME_BYTES).map(|i| (i % 251) as u8).collect();
+        let labels = [0.1f32, -0.2, 0.3, 0.0];
+        let data = Examples {
+            frames: &frames,
+            labels: &labels,
+        };
+        let none = Examples {
+            frames: &[],
+            labels: &[],
+        };
+        let cfg = TrainConfig {
+            epochs: 3,
+            batch_size: 2,
+            ..TrainConfig::default()
+        };
+        let both_busy = std::sync::Barrier::new(2);
+        let training = AtomicBool::new(false);
+        let out = run_shared(&[0u32, 1], 2, |&i, share| {
+            both_busy.wait();
+            if i == 0 {
+                // The other lane's short work ends once the training has begun.
+                while !training.load(Ordering::SeqCst) {
+                    std::thread::yield_now();
+                }
+                return Vec::new();
+            }
+            let mut threads = Vec::new();
+            lanekeep_policy::train_split_in(
+                &net,
+                &data,
+                &none,
+                &cfg,
+                None,
+                |step, _| {
+                    threads.push(rayon::current_num_threads());
+                    training.store(true, Ordering::SeqCst);
+                    // The end of epoch 1 (two steps an epoch): wait for the other lane.
+                    if step == 2 {
+                        while share.threads() != 2 {
+                            std::thread::yield_now();
+                        }
+                    }
+                },
+                share,
+            )
+            .unwrap();
+            threads
+        });
+        assert_eq!(out[1], [1, 1, 2, 2, 2, 2]);
     }
 }

@@ -37,4 +37,7 @@ pub use model::{
     images_to_tensor,
 };
 pub use rehearsal::{DEFAULT_CAPACITY, Fifo, Reservoir};
-pub use train::{Examples, TrainConfig, TrainReport, evaluate_mse, train, train_split};
+pub use train::{
+    CallersPool, EpochPool, Examples, TrainConfig, TrainReport, evaluate_mse, train, train_split,
+    train_split_in,
+};

@@ -192,7 +192,7 @@ pub fn train(
     data: &Examples<'_>,
     cfg: &TrainConfig,
     ewc: Option<&Ewc>,
-    progress: impl FnMut(usize, usize),
+    progress: impl FnMut(usize, usize) + Send,
 ) -> Result<TrainReport> {
     cfg.validate()?;
     data.check()?;
@@ -219,6 +219,26 @@ pub fn train(
     )
 }
 
+/// Where a training's epochs run. [`train_split`] runs them in the caller's rayon pool;
+/// an experiment's lane runs each in a pool sized to its share of the cores when the
+/// epoch begins, so a training that outlasts the others gets their threads for its
+/// remaining epochs. Results never depend on the pool: every kernel reduces each value in
+/// one fixed order whatever the thread count.
+pub trait EpochPool {
+    /// Runs `epoch` once, in the pool the epoch should use.
+    fn run(&self, epoch: &mut (dyn FnMut() + Send));
+}
+
+/// Every epoch in the caller's own pool.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct CallersPool;
+
+impl EpochPool for CallersPool {
+    fn run(&self, epoch: &mut (dyn FnMut() + Send)) {
+        epoch();
+    }
+}
+
 /// Trains `net` on `data`, measuring the MSE on `validation` (never trained on) after
 /// every epoch; `cfg.validation_fraction` is not used. Shuffling and dropout draw from
 /// `cfg.seed`.
@@ -228,7 +248,20 @@ pub fn train_split(
     validation: &Examples<'_>,
     cfg: &TrainConfig,
     ewc: Option<&Ewc>,
-    mut progress: impl FnMut(usize, usize),
+    progress: impl FnMut(usize, usize) + Send,
+) -> Result<TrainReport> {
+    train_split_in(net, data, validation, cfg, ewc, progress, &CallersPool)
+}
+
+/// [`train_split`] with each epoch run by `pool` (see [`EpochPool`]).
+pub fn train_split_in(
+    net: &PilotNet,
+    data: &Examples<'_>,
+    validation: &Examples<'_>,
+    cfg: &TrainConfig,
+    ewc: Option<&Ewc>,
+    progress: impl FnMut(usize, usize) + Send,
+    pool: &dyn EpochPool,
 ) -> Result<TrainReport> {
     cfg.validate()?;
     data.check()?;
@@ -240,12 +273,6 @@ pub fn train_split(
             validation.len()
         )));
     }
-    let val = *validation;
-    let n_val = val.len();
-    let train_idx: Vec<usize> = (0..data.len()).collect();
-    let mut train_idx = train_idx;
-    let mut shuffle_rng = lanekeep_seed::stream(cfg.seed, "train/shuffle");
-    let mut dropout_rng = lanekeep_seed::stream(cfg.seed, "train/dropout");
     let adam = ParamsAdamW {
         lr: cfg.learning_rate,
         weight_decay: 0.0,
@@ -253,8 +280,8 @@ pub fn train_split(
     };
     // On the CPU the whole step runs in reused buffers (step.rs); elsewhere candle's
     // autograd and optimiser train, and they are the tests' reference.
-    let mut fused = FusedTrainer::new(net, adam.clone(), cfg.l2, ewc)?;
-    let mut opt = match fused {
+    let fused = FusedTrainer::new(net, adam.clone(), cfg.l2, ewc)?;
+    let opt = match fused {
         Some(_) => None,
         None => Some(Adam::new(net.vars(), adam)?),
     };
@@ -264,26 +291,73 @@ pub fn train_split(
         .filter(|(n, _)| n.ends_with(".weight"))
         .map(|(_, v)| v.as_tensor().clone())
         .collect();
+    let train_idx: Vec<usize> = (0..data.len()).collect();
     let steps_per_epoch = train_idx.len().div_ceil(cfg.batch_size);
-    let total = steps_per_epoch * cfg.epochs;
-    let mut report = TrainReport {
-        train_mse: Vec::new(),
-        ewc_penalty: Vec::new(),
-        ewc_penalty_share: Vec::new(),
-        validation_mse: Vec::new(),
-        train_examples: train_idx.len(),
-        validation_examples: n_val,
-        seconds: 0.0,
+    let mut run = Training {
+        net,
+        data,
+        validation,
+        cfg,
+        ewc,
+        progress,
+        fused,
+        opt,
+        weights,
+        shuffle_rng: lanekeep_seed::stream(cfg.seed, "train/shuffle"),
+        dropout_rng: lanekeep_seed::stream(cfg.seed, "train/dropout"),
+        report: TrainReport {
+            train_mse: Vec::new(),
+            ewc_penalty: Vec::new(),
+            ewc_penalty_share: Vec::new(),
+            validation_mse: Vec::new(),
+            train_examples: train_idx.len(),
+            validation_examples: validation.len(),
+            seconds: 0.0,
+        },
+        train_idx,
+        step: 0,
+        total: steps_per_epoch * cfg.epochs,
     };
-    let mut step = 0;
     for epoch in 1..=cfg.epochs {
-        train_idx.shuffle(&mut shuffle_rng);
+        let mut outcome = None;
+        pool.run(&mut || outcome = Some(run.epoch(epoch)));
+        outcome.expect("an EpochPool runs the epoch it is given")?;
+    }
+    let mut report = run.report;
+    report.seconds = t0.elapsed().as_secs_f64();
+    Ok(report)
+}
+
+/// One training call's state between epochs.
+struct Training<'a, P> {
+    net: &'a PilotNet,
+    data: &'a Examples<'a>,
+    validation: &'a Examples<'a>,
+    cfg: &'a TrainConfig,
+    ewc: Option<&'a Ewc>,
+    progress: P,
+    fused: Option<FusedTrainer>,
+    opt: Option<Adam>,
+    weights: Vec<Tensor>,
+    train_idx: Vec<usize>,
+    shuffle_rng: rand_chacha::ChaCha8Rng,
+    dropout_rng: rand_chacha::ChaCha8Rng,
+    report: TrainReport,
+    step: usize,
+    total: usize,
+}
+
+impl<P: FnMut(usize, usize)> Training<'_, P> {
+    /// Epoch `epoch` (from 1): its steps, then the validation MSE.
+    fn epoch(&mut self, epoch: usize) -> Result<()> {
+        let (net, data, cfg) = (self.net, self.data, self.cfg);
+        self.train_idx.shuffle(&mut self.shuffle_rng);
         let (mut sum, mut penalty_sum, mut loss_sum) = (0.0, 0.0, 0.0);
         let mut penalised = false;
-        for (b, chunk) in train_idx.chunks(cfg.batch_size).enumerate() {
+        for (b, chunk) in self.train_idx.chunks(cfg.batch_size).enumerate() {
             let (f, l) = data.batch(chunk);
-            if let Some(ft) = fused.as_mut() {
-                let loss = ft.step(&f, &l, cfg.keep_prob, &mut dropout_rng)?;
+            if let Some(ft) = self.fused.as_mut() {
+                let loss = ft.step(&f, &l, cfg.keep_prob, &mut self.dropout_rng)?;
                 if let Some(p) = loss.penalty {
                     penalty_sum += f64::from(p) * chunk.len() as f64;
                     penalised = true;
@@ -298,8 +372,8 @@ pub fn train_split(
                     });
                 }
                 sum += f64::from(loss.mse) * chunk.len() as f64;
-                step += 1;
-                progress(step, total);
+                self.step += 1;
+                (self.progress)(self.step, self.total);
                 continue;
             }
             let x = images_to_tensor(&f, net.device())?;
@@ -308,19 +382,19 @@ pub fn train_split(
                 &x,
                 Some(Dropout {
                     keep: cfg.keep_prob,
-                    rng: &mut dropout_rng,
+                    rng: &mut self.dropout_rng,
                 }),
             )?;
             let mse = (pred - y)?.sqr()?.mean_all()?;
             let mut loss = mse.clone();
             if cfg.l2 > 0.0 {
-                let mut l2 = weights[0].sqr()?.sum_all()?;
-                for w in &weights[1..] {
+                let mut l2 = self.weights[0].sqr()?.sum_all()?;
+                for w in &self.weights[1..] {
                     l2 = (l2 + w.sqr()?.sum_all()?)?;
                 }
                 loss = (loss + (l2 * (0.5 * cfg.l2))?)?;
             }
-            if let Some(p) = ewc.map(|e| e.penalty(net)).transpose()?.flatten() {
+            if let Some(p) = self.ewc.map(|e| e.penalty(net)).transpose()?.flatten() {
                 penalty_sum += f64::from(p.to_scalar::<f32>()?) * chunk.len() as f64;
                 penalised = true;
                 loss = (loss + p)?;
@@ -334,31 +408,33 @@ pub fn train_split(
                     value,
                 });
             }
-            opt.as_mut()
+            self.opt
+                .as_mut()
                 .expect("candle's optimiser wherever the fused step is not")
                 .backward_step(&loss)?;
             sum += f64::from(mse.to_scalar::<f32>()?) * chunk.len() as f64;
-            step += 1;
-            progress(step, total);
+            self.step += 1;
+            (self.progress)(self.step, self.total);
         }
-        if let Some(ft) = &fused {
+        if let Some(ft) = &self.fused {
             ft.write_back(net)?;
         }
-        report.train_mse.push(sum / train_idx.len() as f64);
+        let n = self.train_idx.len() as f64;
+        let report = &mut self.report;
+        report.train_mse.push(sum / n);
         if penalised {
-            report
-                .ewc_penalty
-                .push(penalty_sum / train_idx.len() as f64);
+            report.ewc_penalty.push(penalty_sum / n);
             report.ewc_penalty_share.push(if loss_sum > 0.0 {
                 penalty_sum / loss_sum
             } else {
                 0.0
             });
         }
-        if !val.is_empty() {
-            report.validation_mse.push(evaluate_mse(net, &val, 100)?);
+        if !self.validation.is_empty() {
+            report
+                .validation_mse
+                .push(evaluate_mse(net, self.validation, 100)?);
         }
+        Ok(())
     }
-    report.seconds = t0.elapsed().as_secs_f64();
-    Ok(report)
 }

@@ -99,6 +99,8 @@ pub(super) fn ensure_base(ctx: &Ctx<'_>) -> Result<BaseState> {
         "base/train",
         None,
         (None, 0),
+        // The base model trains alone, with every thread of the caller's pool.
+        &lanekeep_policy::CallersPool,
     )?;
     write_json_atomic(&stage.train_report(), &report)?;
     // SafeDAgger's safety classifier for the base model, when the config uses one.

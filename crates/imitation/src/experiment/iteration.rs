@@ -22,6 +22,7 @@ use super::split::Split;
 use super::workers::{evaluate, write_trajectories};
 use crate::dataset::{Dataset, DatasetWriter, FrameShape};
 use crate::error::{ImitationError, Result};
+use crate::lanes::Share;
 
 /// Frames and labels of `ds` at `idx` (all when `None`).
 pub(super) fn examples_of(ds: &Dataset, idx: Option<&[usize]>) -> Result<(Vec<u8>, Vec<f32>)> {
@@ -60,6 +61,7 @@ pub(super) fn run_iteration(
     i: u32,
     previous: &[RunResult],
     state: &mut AlgorithmState,
+    share: &Share<'_>,
 ) -> Result<()> {
     let cfg = ctx.cfg;
     let dir = ctx.dir;
@@ -223,6 +225,7 @@ pub(super) fn run_iteration(
         &label("train"),
         ewc.as_ref(),
         (Some(a), i),
+        share,
     )?;
     drop(vframes);
     crate::fsutil::write_json_atomic(&stage.train_report(), &report)?;
@@ -306,8 +309,12 @@ pub(super) fn run_iteration(
 
     // Evaluate.
     let t = Instant::now();
-    let evals = evaluate(cfg, &ctx.tracks, &net, a, i, &|d, n| {
-        ctx.stage(Some(a), i, Stage::Evaluate, d, n)
+    // In the lane's share of the threads as it is now (trainings of other lanes may
+    // have ended since the iteration began).
+    let evals = share.install(|| {
+        evaluate(cfg, &ctx.tracks, &net, a, i, &|d, n| {
+            ctx.stage(Some(a), i, Stage::Evaluate, d, n)
+        })
     })?;
     write_trajectories(&stage.eval(), &evals)?;
     let eval_s = t.elapsed().as_secs_f64();

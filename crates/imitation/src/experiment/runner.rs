@@ -176,7 +176,7 @@ impl Ctx<'_> {
 
     /// Trains `net` on `data` for `epochs` under `ewc`, validating on `validation`, with
     /// the config's other training settings and a seed drawn from the stream `label`,
-    /// reporting progress for (`algorithm`, `iteration`).
+    /// reporting progress for (`algorithm`, `iteration`), each epoch run by `pool`.
     #[expect(
         clippy::too_many_arguments,
         reason = "one training call's distinct parts"
@@ -190,19 +190,21 @@ impl Ctx<'_> {
         label: &str,
         ewc: Option<&lanekeep_policy::Ewc>,
         (algorithm, iteration): (Option<Algorithm>, u32),
+        pool: &dyn lanekeep_policy::EpochPool,
     ) -> Result<lanekeep_policy::TrainReport> {
         let tcfg = lanekeep_policy::TrainConfig {
             epochs,
             seed: lanekeep_seed::derive(self.cfg.seed, label),
             ..self.cfg.train
         };
-        Ok(lanekeep_policy::train_split(
+        Ok(lanekeep_policy::train_split_in(
             net,
             data,
             validation,
             &tcfg,
             ewc,
             |s, n| self.stage(algorithm, iteration, Stage::Train, s as u64, n as u64),
+            pool,
         )?)
     }
 
@@ -595,7 +597,7 @@ fn run_algorithm(ctx: &Ctx<'_>, a: Algorithm, share: &crate::lanes::Share<'_>) -
             state.stopped = Some("all_finished".into());
         } else {
             // Each iteration in this lane's share of the threads as it is now.
-            share.install(|| run_iteration(ctx, a, i, &previous, &mut state))?;
+            share.install(|| run_iteration(ctx, a, i, &previous, &mut state, share))?;
             done_here += 1;
             let last = state.iterations.last().expect("just pushed");
             if ctx.cfg.stop_when_all_finished && last.all_finished {
