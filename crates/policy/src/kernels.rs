@@ -233,8 +233,6 @@ pub fn conv_forward(x: &[f32], w: &[f32], b: &[f32], s: &ConvShape, act: bool) -
 /// [`conv_forward`] into `y` of [`ConvShape::y_len`] (its old values are overwritten).
 pub fn conv_forward_into(x: &[f32], w: &[f32], b: &[f32], s: &ConvShape, act: bool, y: &mut [f32]) {
     assert_eq!(x.len(), s.x_len());
-    assert_eq!(w.len(), s.w_len());
-    assert_eq!(b.len(), s.k);
     assert_eq!(y.len(), s.y_len());
     let (p, k, kdim) = (s.positions(), s.k, s.kdim());
     let img_in = s.h * s.w * s.c;
@@ -242,28 +240,72 @@ pub fn conv_forward_into(x: &[f32], w: &[f32], b: &[f32], s: &ConvShape, act: bo
         .zip(x.par_chunks(img_in))
         .for_each_init(
             || vec![0.0f32; p * kdim],
-            |cols, (y_img, x_img)| {
-                im2col_image(x_img, s, cols);
-                for row in y_img.chunks_exact_mut(k) {
-                    row.copy_from_slice(b);
-                }
-                gemm(
-                    (p, k, kdim),
-                    y_img,
-                    (k, 1),
-                    cols,
-                    (kdim, 1),
-                    w,
-                    (1, kdim),
-                    true,
-                );
-                if act {
-                    for v in y_img.iter_mut() {
-                        *v = elu(*v);
-                    }
-                }
-            },
+            |cols, (y_img, x_img)| conv_forward_image(x_img, w, b, s, act, y_img, cols),
         );
+}
+
+/// One image of [`conv_forward_into`] (`x_img` and `y_img` one image of `s`'s shapes),
+/// with its im2col scratch `cols` (grown as needed): the arithmetic every batch uses,
+/// image by image.
+pub fn conv_forward_image(
+    x_img: &[f32],
+    w: &[f32],
+    b: &[f32],
+    s: &ConvShape,
+    act: bool,
+    y_img: &mut [f32],
+    cols: &mut Vec<f32>,
+) {
+    let (p, k, kdim) = (s.positions(), s.k, s.kdim());
+    assert_eq!(x_img.len(), s.h * s.w * s.c);
+    assert_eq!(w.len(), s.w_len());
+    assert_eq!(b.len(), k);
+    assert_eq!(y_img.len(), p * k);
+    if cols.len() < p * kdim {
+        cols.resize(p * kdim, 0.0);
+    }
+    let cols = &mut cols[..p * kdim];
+    im2col_image(x_img, s, cols);
+    for row in y_img.chunks_exact_mut(k) {
+        row.copy_from_slice(b);
+    }
+    gemm(
+        (p, k, kdim),
+        y_img,
+        (k, 1),
+        cols,
+        (kdim, 1),
+        w,
+        (1, kdim),
+        true,
+    );
+    if act {
+        for v in y_img.iter_mut() {
+            *v = elu(*v);
+        }
+    }
+}
+
+/// `y[m x n] = x[m x k] * w^T` (`w` as `[n x k]`, `y` overwritten), then `bias[n]` added
+/// to every row: candle's `x.matmul(&w.t()) + b`, bit for bit (the same product, and the
+/// bias added after it rather than accumulated into it as [`linear_forward_into`] does).
+pub fn linear_forward_then_bias(
+    x: &[f32],
+    w: &[f32],
+    bias: &[f32],
+    (m, k, n): (usize, usize, usize),
+    y: &mut [f32],
+) {
+    assert_eq!(
+        (x.len(), w.len(), bias.len(), y.len()),
+        (m * k, n * k, n, m * n)
+    );
+    gemm((m, n, k), y, (n, 1), x, (k, 1), w, (1, k), false);
+    for row in y.chunks_exact_mut(n) {
+        for (v, b) in row.iter_mut().zip(bias) {
+            *v += b;
+        }
+    }
 }
 
 /// `elu` in place, for the dense layers of the training step.

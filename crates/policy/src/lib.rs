@@ -6,6 +6,8 @@
 //!   fused, its weight and input gradients as gemms (no input gradient for the first
 //!   layer), wired into candle's autograd as custom ops. On other devices (the `cuda`
 //!   feature) the model uses candle's stock convolution instead.
+//! - `infer` (private): [`PilotNet::predict`] on the CPU, frame by frame in buffers kept
+//!   per thread, candle's forward pass to the bit.
 //! - [`adam`]: Adam in one pass per parameter, candle's AdamW arithmetic to the bit.
 //! - [`step`]: the CPU training step (forward, loss, backward, L2, EWC, Adam) in buffers
 //!   kept across steps; candle's autograd is its reference and trains on other devices.
@@ -19,6 +21,7 @@ pub mod adam;
 pub mod checkpoint;
 pub mod error;
 pub mod ewc;
+mod infer;
 pub mod kernels;
 pub mod model;
 pub mod ops;

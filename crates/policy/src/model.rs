@@ -430,19 +430,16 @@ impl PilotNet {
     /// of an evaluation round): the convolutions work image by image, and the dense
     /// layers run one row at a time, because a batched matrix product blocks its
     /// reductions by the batch size, which moves the last bits.
+    ///
+    /// On the CPU the frames go through the `infer` module (buffers kept per thread, no
+    /// tensors), which gives candle's forward pass on each frame alone to the bit.
     pub fn predict(&self, frames: &[u8]) -> Result<Vec<f32>> {
+        check_frames(frames)?;
+        if self.device.is_cpu() {
+            return crate::infer::predict_cpu(self, frames);
+        }
         let x = images_to_tensor(frames, &self.device)?;
-        let n = x.dims()[0];
-        if n == 1 || !self.device.is_cpu() {
-            return Ok(self.forward(&x, None)?.to_vec1::<f32>()?);
-        }
-        let features = self.features(&x)?;
-        let mut out = Vec::with_capacity(n);
-        for i in 0..n {
-            let row = features.narrow(0, i, 1)?.contiguous()?;
-            out.extend(self.head(&row, None)?.to_vec1::<f32>()?);
-        }
-        Ok(out)
+        Ok(self.forward(&x, None)?.to_vec1::<f32>()?)
     }
 }
 
@@ -461,14 +458,20 @@ fn stock_conv_elu(x: &Tensor, w: &Tensor, b: &Tensor, stride: usize) -> Result<T
     Ok(y.permute((0, 2, 3, 1))?.contiguous()?)
 }
 
-/// Raw RGB frames to the normalised input tensor `[N, 66, 200, 3]`.
-pub fn images_to_tensor(frames: &[u8], device: &Device) -> Result<Tensor> {
+/// `frames` is one or more whole `66x200` RGB frames.
+fn check_frames(frames: &[u8]) -> Result<()> {
     if frames.is_empty() || !frames.len().is_multiple_of(FRAME_BYTES) {
         return Err(crate::error::PolicyError::Shape(format!(
             "{} bytes is not a whole number of {INPUT_H}x{INPUT_W} RGB frames",
             frames.len()
         )));
     }
+    Ok(())
+}
+
+/// Raw RGB frames to the normalised input tensor `[N, 66, 200, 3]`.
+pub fn images_to_tensor(frames: &[u8], device: &Device) -> Result<Tensor> {
+    check_frames(frames)?;
     let n = frames.len() / FRAME_BYTES;
     let data: Vec<f32> = frames.iter().map(|&v| f32::from(v) / 127.5 - 1.0).collect();
     Ok(Tensor::from_vec(

@@ -434,6 +434,52 @@ fn a_frames_output_is_the_same_alone_and_in_any_batch() {
     assert!(alone.iter().any(|&b| b != alone[0]));
 }
 
+/// `predict` runs frames through buffers of its own on the CPU, not through candle's
+/// tensors: each frame's output must be candle's forward pass on that frame to the bit,
+/// for the thesis's network and for one with other layer counts and no hidden layer.
+#[test]
+fn predict_is_candles_forward_pass_to_the_bit() {
+    let dev = Device::Cpu;
+    let no_hidden = Architecture {
+        hidden: Vec::new(),
+        ..tiny()
+    };
+    let mut wide = tiny();
+    wide.hidden = vec![8, 5, 3];
+    for (arch, seed) in [
+        (Architecture::default(), 3),
+        (tiny(), 5),
+        (no_hidden, 6),
+        (wide, 7),
+    ] {
+        let net = PilotNet::new(arch.clone(), seed, &dev).unwrap();
+        let (f, _) = task(2, 12, seed as u32);
+        let fast: Vec<u32> = net
+            .predict(&f)
+            .unwrap()
+            .iter()
+            .map(|v| v.to_bits())
+            .collect();
+        let candle: Vec<u32> = f
+            .chunks_exact(FRAME_BYTES)
+            .map(|x| {
+                let t = lanekeep_policy::images_to_tensor(x, &dev).unwrap();
+                net.forward(&t, None).unwrap().to_vec1::<f32>().unwrap()[0].to_bits()
+            })
+            .collect();
+        assert_eq!(fast, candle, "{}", arch.name);
+        assert!(
+            fast.iter().any(|&b| b != fast[0]),
+            "{}: constant output",
+            arch.name
+        );
+    }
+    // Input that is not whole frames is refused, as before.
+    let net = PilotNet::new(tiny(), 1, &dev).unwrap();
+    assert!(net.predict(&[0u8; FRAME_BYTES + 1]).is_err());
+    assert!(net.predict(&[]).is_err());
+}
+
 #[test]
 fn checkpoints_round_trip_bit_exactly_and_refuse_bad_files() {
     let dev = Device::Cpu;
