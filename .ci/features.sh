@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Checks that the packages built on their own after `cargo test --workspace` (the
-# `lanekeep` binary, built by crates/python/test.sh, and the Python module, built by
-# maturin) resolve every dependency with the features the workspace's test build has.
+# `lanekeep` binary, built by crates/python/test.sh, the Python module, built by
+# maturin, and the fuzz targets, built by fuzz/run.sh) resolve every dependency with the
+# features the workspace's test build has.
 # Where one does not, cargo rebuilds that dependency and everything above it (candle,
 # wgpu: minutes on 2 cores). The fix is a feature-parity entry in the package's
 # [dependencies]; this script names what differs.
@@ -12,7 +13,7 @@ features() {
 }
 workspace=$(features --workspace -e normal,build,dev)
 status=0
-for p in lanekeep lanekeep-python; do
+for p in lanekeep lanekeep-python lanekeep-fuzz; do
   differs=$(comm -13 <(printf '%s\n' "$workspace") <(features -p "$p" -e normal,build))
   if [[ -n "$differs" ]]; then
     echo "$p built alone resolves these dependencies with other features than the workspace's test build (add them to its [dependencies] with the workspace's features):" >&2

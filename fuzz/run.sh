@@ -8,8 +8,8 @@
 #   fuzz/run.sh 600        # longer, when hunting
 #
 # Seeds: the repository's own tracks and presets, and fuzz/seeds/TARGET/ for the binary
-# formats; what a run learns goes to a scratch corpus under fuzz/target/, never into the
-# repository.
+# formats; what a run learns goes to a scratch corpus under target/fuzz-corpus/, never
+# into the repository.
 set -euo pipefail
 cd "$(dirname "$0")"
 secs=${1:-30}
@@ -21,20 +21,24 @@ declare -A seeds=(
   [manifest]="seeds/manifest"
   [checkpoint]="seeds/checkpoint"
 )
-# The build `cargo fuzz build --sanitizer none --release` makes, without installing
-# cargo-fuzz (compiling it from source was minutes of every CI run): libFuzzer's
-# coverage instrumentation (SanitizerCoverage: inline 8-bit counters, the PC table,
-# compare tracing, stack depth) and `--cfg fuzzing`, all stable flags. The explicit
-# host target keeps them off build scripts and proc macros, as cargo-fuzz does.
-triple=$(rustc -vV | sed -n 's/^host: //p')
-export RUSTFLAGS="-Cpasses=sancov-module -Cllvm-args=-sanitizer-coverage-level=4 \
--Cllvm-args=-sanitizer-coverage-inline-8bit-counters -Cllvm-args=-sanitizer-coverage-pc-table \
--Cllvm-args=-sanitizer-coverage-trace-compares -Cllvm-args=-sanitizer-coverage-stack-depth \
---cfg fuzzing"
+# The targets build in the workspace's dev profile, on the dependencies the test build
+# (`cargo test --workspace`) has already compiled, so CI compiles no dependency twice;
+# only lanekeep's own crates are built again, at opt-level 3 and instrumented by
+# instrument.sh (libFuzzer's coverage flags, as `cargo fuzz build --sanitizer none`
+# passes them, all stable). Coverage guides the fuzzer through lanekeep's code; the
+# dependencies' parsers (toml, serde_json, safetensors) run uninstrumented. cargo-fuzz
+# need not be installed; `cargo fuzz run TARGET` still works (it instruments everything,
+# into target/<host>/release). Debug assertions and overflow checks stay on, as in tests.
+overrides=()
+for p in $(cargo tree --locked --quiet -p lanekeep-fuzz -e normal --prefix none -f '{p}' |
+    sed -n 's/^\(lanekeep[a-z-]*\) .*/\1/p' | sort -u); do
+  overrides+=(--config "profile.dev.package.$p.opt-level=3")
+  overrides+=(--config "profile.dev.package.$p.debug=\"line-tables-only\"")
+done
 echo "== cargo build (fuzz targets: ${targets[*]})"
-cargo build --release --locked --target "$triple" --bins
-bin=target/$triple/release
-scratch=target/corpus
+RUSTC_WRAPPER="$PWD/instrument.sh" cargo build --locked -p lanekeep-fuzz --bins "${overrides[@]}"
+bin=../target/debug
+scratch=../target/fuzz-corpus
 status=0
 for t in "${targets[@]}"; do
   mkdir -p "$scratch/$t" "artifacts/$t"
