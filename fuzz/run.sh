@@ -27,8 +27,9 @@ declare -A seeds=(
 # instrument.sh (libFuzzer's coverage flags, as `cargo fuzz build --sanitizer none`
 # passes them, all stable). Coverage guides the fuzzer through lanekeep's code; the
 # dependencies' parsers (toml, serde_json, safetensors) run uninstrumented. cargo-fuzz
-# need not be installed; `cargo fuzz run TARGET` still works (it instruments everything,
-# into target/<host>/release). Debug assertions and overflow checks stay on, as in tests.
+# need not be installed (`cargo fuzz run TARGET` builds its own copy with everything
+# instrumented, for the host target). Debug assertions and overflow checks stay on, as
+# in the tests.
 overrides=()
 for p in $(cargo tree --locked --quiet -p lanekeep-fuzz -e normal --prefix none -f '{p}' |
     sed -n 's/^\(lanekeep[a-z-]*\) .*/\1/p' | sort -u); do
