@@ -52,8 +52,14 @@ for t in "${targets[@]}"; do
     tail -40 "$log" >&2
     echo "fuzz target $t failed; the input is in fuzz/artifacts/$t/" >&2
     status=1
+  elif ! grep -qE "^INFO: Loaded [0-9]+ modules +\([1-9][0-9]* inline 8-bit counters\)" "$log"; then
+    # Without coverage counters libFuzzer still runs, blind, and exits 0: that is a failure
+    # of the build (instrument.sh reached none of lanekeep's crates), not a pass.
+    head -20 "$log" >&2
+    echo "fuzz target $t has no coverage instrumentation (see fuzz/instrument.sh)" >&2
+    status=1
   else
-    grep -E "^stat::(number_of_executed_units|peak_rss_mb)|^#[0-9]+ +DONE" "$log" || true
+    grep -E "^INFO: Loaded [0-9]+ modules|^stat::(number_of_executed_units|peak_rss_mb)|^#[0-9]+ +DONE" "$log" || true
   fi
 done
 exit "$status"
