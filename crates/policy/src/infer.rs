@@ -14,7 +14,7 @@ use candle_core::{CpuStorage, Storage, StorageRef, Tensor};
 use rayon::prelude::*;
 
 use crate::error::{PolicyError, Result};
-use crate::kernels::{ConvShape, conv_forward_image, linear_forward_then_bias};
+use crate::kernels::{ConvShape, ForwardFilters, conv_forward_image, linear_forward_then_bias};
 use crate::model::{FRAME_BYTES, INPUT_C, INPUT_H, INPUT_W, PilotNet};
 
 /// One thread's buffers, grown to the largest network it has run.
@@ -92,6 +92,12 @@ pub(crate) fn predict_cpu(net: &PilotNet, frames: &[u8]) -> Result<Vec<f32>> {
         shapes.push(s);
     }
     let features = h * w * c;
+    // Once per call: the direct kernel's filters are a transposed copy.
+    let filters: Vec<ForwardFilters<'_>> = shapes
+        .iter()
+        .enumerate()
+        .map(|(l, s)| ForwardFilters::new(p[2 * l], s))
+        .collect();
     let frame = |img: &[u8]| -> f32 {
         SCRATCH.with(|cell| {
             let mut guard = cell.borrow_mut();
@@ -104,7 +110,7 @@ pub(crate) fn predict_cpu(net: &PilotNet, frames: &[u8]) -> Result<Vec<f32>> {
                 let y = &mut rest[0];
                 y.resize(s.y_len(), 0.0);
                 let input: &[f32] = if l == 0 { x } else { &done[l - 1] };
-                conv_forward_image(input, p[2 * l], p[2 * l + 1], s, true, y, cols);
+                conv_forward_image(input, &filters[l], p[2 * l + 1], s, true, y, cols);
             }
             let features_out: &[f32] = acts.last().map_or(&x[..], |a| &a[..]);
             let base = 2 * shapes.len();

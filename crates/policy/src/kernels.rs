@@ -1,5 +1,7 @@
 //! CPU kernels: NHWC convolution as im2col + one gemm, with bias and ELU fused, and its
-//! two backward products (weights, inputs) as gemms too.
+//! two backward products (weights, inputs) as gemms too. The forward product takes the
+//! direct kernel ([`crate::direct`]) where that gives the same bits faster
+//! ([`ForwardFilters`]).
 //!
 //! Layouts: input `x` is `[N, H, W, C]`, weights `w` are `[K, kh, kw, C]` (one row of
 //! `kdim = kh * kw * C` per output channel), output `y` is `[N, OH, OW, K]`, all row-major
@@ -8,6 +10,9 @@
 //! thread count: every output element is reduced in the same order.
 
 use rayon::prelude::*;
+
+use crate::direct;
+pub use crate::elu::{elu_backward, elu_backward_in_place, elu_in_place};
 
 /// Shape of one convolution.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -190,39 +195,6 @@ fn im2col_image(x_img: &[f32], s: &ConvShape, cols: &mut [f32]) {
     }
 }
 
-/// `elu(x) = x` for x > 0, `exp(x) - 1` otherwise (alpha 1). Branch-free, so the
-/// activation loop vectorises: libm's scalar `expm1f` was a tenth of a training step.
-#[inline]
-fn elu(v: f32) -> f32 {
-    let e = expm1_neg(v);
-    if v > 0.0 { v } else { e }
-}
-
-/// `exp(x) - 1` for `x <= 0` (ELU's negative side) within 1 ulp (0.75 measured), with
-/// no branch or call: `x = k ln2 + r` with `|r| <= ln2 / 2` (Cody and Waite's two-part ln2, exact in
-/// `k * hi` for every `k` here), `expm1(r)` by its Taylor series to `r^7 / 7!` (its
-/// truncation error is below 2^-26 of the result on that range), then
-/// `expm1(x) = 2^k expm1(r) + (2^k - 1)`. Below -87, where `exp` underflows, the
-/// result is -1; a NaN stays a NaN (a diverged step must still be seen).
-#[inline]
-fn expm1_neg(x: f32) -> f32 {
-    const LN2_HI: f32 = 0.693_359_4; // 0x3f318000: 9 significant bits
-    const LN2_LO: f32 = -2.121_944_4e-4;
-    // Adding 1.5 * 2^23 rounds to an integer, held in the low mantissa bits.
-    const SHIFTER: f32 = 12_582_912.0;
-    let x = if x < -87.0 { -87.0 } else { x };
-    let t = x * std::f32::consts::LOG2_E + SHIFTER;
-    let kf = t - SHIFTER;
-    let k = t.to_bits() as i32 - SHIFTER.to_bits() as i32;
-    let r = (x - kf * LN2_HI) - kf * LN2_LO;
-    let poly = 1.0 / 2.0
-        + r * (1.0 / 6.0
-            + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r * (1.0 / 5040.0)))));
-    let em1_r = r + r * r * poly;
-    let two_k = f32::from_bits(((k + 127) as u32) << 23);
-    two_k * em1_r + (two_k - 1.0)
-}
-
 /// Forward: `y = elu(conv(x, w) + b)` (or without ELU when `act` is false).
 pub fn conv_forward(x: &[f32], w: &[f32], b: &[f32], s: &ConvShape, act: bool) -> Vec<f32> {
     let mut y = vec![0.0f32; s.y_len()];
@@ -234,25 +206,67 @@ pub fn conv_forward(x: &[f32], w: &[f32], b: &[f32], s: &ConvShape, act: bool) -
 pub fn conv_forward_into(x: &[f32], w: &[f32], b: &[f32], s: &ConvShape, act: bool, y: &mut [f32]) {
     assert_eq!(x.len(), s.x_len());
     assert_eq!(y.len(), s.y_len());
-    let (p, k, kdim) = (s.positions(), s.k, s.kdim());
+    let (p, k) = (s.positions(), s.k);
     let img_in = s.h * s.w * s.c;
+    let filters = ForwardFilters::new(w, s);
     y.par_chunks_mut(p * k)
         .zip(x.par_chunks(img_in))
-        .for_each_init(
-            || vec![0.0f32; p * kdim],
-            |cols, (y_img, x_img)| conv_forward_image(x_img, w, b, s, act, y_img, cols),
-        );
+        .for_each_init(Vec::new, |cols, (y_img, x_img)| {
+            conv_forward_image(x_img, &filters, b, s, act, y_img, cols);
+        });
+}
+
+/// A convolution's filters as its forward product reads them: laid out for the direct
+/// kernel ([`crate::direct`]) where it reproduces gemm for the shape on this machine,
+/// as they are for im2col and gemm otherwise. Made once per batch, not per image.
+#[derive(Debug)]
+pub enum ForwardFilters<'a> {
+    /// `[k][kdim]`, for im2col + gemm.
+    Gemm(&'a [f32]),
+    /// Transposed for [`direct::conv_forward_image`].
+    Direct(direct::Filters),
+}
+
+impl<'a> ForwardFilters<'a> {
+    /// The filters `w` (`[k][kdim]`) of a layer of shape `s`.
+    pub fn new(w: &'a [f32], s: &ConvShape) -> Self {
+        assert_eq!(w.len(), s.w_len());
+        match direct::plan(s) {
+            Some(kc) => Self::Direct(direct::Filters::new(w, s, kc)),
+            None => Self::Gemm(w),
+        }
+    }
 }
 
 /// One image of [`conv_forward_into`] (`x_img` and `y_img` one image of `s`'s shapes),
-/// with its im2col scratch `cols` (grown as needed): the arithmetic every batch uses,
-/// image by image.
+/// with its im2col scratch `cols` (grown as needed, untouched on the direct path): the
+/// arithmetic every batch uses, image by image.
 pub fn conv_forward_image(
+    x_img: &[f32],
+    filters: &ForwardFilters<'_>,
+    b: &[f32],
+    s: &ConvShape,
+    act: bool,
+    y_img: &mut [f32],
+    cols: &mut Vec<f32>,
+) {
+    match filters {
+        ForwardFilters::Gemm(w) => conv_product_image_gemm(x_img, w, b, s, y_img, cols),
+        ForwardFilters::Direct(f) => direct::conv_forward_image(x_img, f, b, s, y_img),
+    }
+    if act {
+        elu_in_place(y_img);
+    }
+}
+
+/// `y_img = b + conv(x_img, w)` for one image through im2col and gemm: the bias is
+/// written first and gemm accumulates the product into it. [`crate::direct`] checks
+/// itself against this.
+pub(crate) fn conv_product_image_gemm(
     x_img: &[f32],
     w: &[f32],
     b: &[f32],
     s: &ConvShape,
-    act: bool,
     y_img: &mut [f32],
     cols: &mut Vec<f32>,
 ) {
@@ -279,11 +293,6 @@ pub fn conv_forward_image(
         (1, kdim),
         true,
     );
-    if act {
-        for v in y_img.iter_mut() {
-            *v = elu(*v);
-        }
-    }
 }
 
 /// `y[m x n] = x[m x k] * w^T` (`w` as `[n x k]`, `y` overwritten), then `bias[n]` added
@@ -306,44 +315,6 @@ pub fn linear_forward_then_bias(
             *v += b;
         }
     }
-}
-
-/// `elu` in place, for the dense layers of the training step.
-pub fn elu_in_place(v: &mut [f32]) {
-    for v in v {
-        *v = elu(*v);
-    }
-}
-
-/// Gradient through the ELU, from its output: `g * (y > 0 ? 1 : y + 1)`.
-pub fn elu_backward(y: &[f32], g: &[f32]) -> Vec<f32> {
-    assert_eq!(y.len(), g.len());
-    y.iter().zip(g).map(|(&y, &g)| elu_grad(y, g)).collect()
-}
-
-/// [`elu_backward`] in place: `g` becomes the gradient before the activation. Large
-/// buffers (a convolution's output) are split over the rayon pool; each element's
-/// result is the same either way.
-pub fn elu_backward_in_place(y: &[f32], g: &mut [f32]) {
-    assert_eq!(y.len(), g.len());
-    const CHUNK: usize = 1 << 15;
-    let run = |g: &mut [f32], y: &[f32]| {
-        for (g, &y) in g.iter_mut().zip(y) {
-            *g = elu_grad(y, *g);
-        }
-    };
-    if g.len() <= CHUNK {
-        run(g, y);
-    } else {
-        g.par_chunks_mut(CHUNK)
-            .zip(y.par_chunks(CHUNK))
-            .for_each(|(g, y)| run(g, y));
-    }
-}
-
-#[inline]
-fn elu_grad(y: f32, g: f32) -> f32 {
-    if y > 0.0 { g } else { g * (y + 1.0) }
 }
 
 /// Gradients of a convolution given `dy` (the gradient of its pre-activation output):
@@ -503,46 +474,6 @@ pub fn conv_backward_into(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// Every 1/4096 from -90 to 0, the values near 0 densely, and the ends: within 1 ulp
-    /// of expm1 in f64 rounded to f32; NaN stays NaN; positive inputs pass through elu.
-    #[test]
-    fn expm1_neg_is_within_two_ulp() {
-        let mut xs: Vec<f32> = (0..=90 * 4096).map(|i| -(i as f32) / 4096.0).collect();
-        xs.extend((0..2000).map(|i| -1e-8 * 1.01f32.powi(i)));
-        xs.extend([
-            -0.0,
-            -f32::MIN_POSITIVE,
-            -87.0,
-            -87.5,
-            -200.0,
-            f32::NEG_INFINITY,
-        ]);
-        // The spacing of f32 values at |v| (the smaller one, below a power of two).
-        let ulp = |v: f32| {
-            let a = v.abs().max(f32::MIN_POSITIVE);
-            f64::from(a - f32::from_bits(a.to_bits() - 1))
-        };
-        let mut worst = 0.0f64;
-        for &x in &xs {
-            let got = expm1_neg(x);
-            let exact = f64::from(x).exp_m1();
-            let err = (f64::from(got) - exact).abs() / ulp(exact as f32);
-            assert!(
-                err <= 1.0,
-                "expm1({x:e}) = {got:e}, exactly {exact:e} ({err} ulp)"
-            );
-            worst = worst.max(err);
-        }
-        println!("expm1_neg: worst error {worst:.3} ulp");
-        assert!(
-            worst > 0.0,
-            "the test should reach the approximation's rounding"
-        );
-        assert!(expm1_neg(f32::NAN).is_nan() && elu(f32::NAN).is_nan());
-        assert_eq!(elu(2.5), 2.5);
-        assert_eq!(elu(-87.5), -1.0);
-    }
 
     fn naive_conv(x: &[f32], w: &[f32], b: &[f32], s: &ConvShape) -> Vec<f32> {
         let mut y = vec![0.0; s.y_len()];

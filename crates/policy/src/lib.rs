@@ -6,6 +6,10 @@
 //!   fused, its weight and input gradients as gemms (no input gradient for the first
 //!   layer), wired into candle's autograd as custom ops. On other devices (the `cuda`
 //!   feature) the model uses candle's stock convolution instead.
+//! - [`direct`]: the forward product of the layers with many output positions per
+//!   filter without im2col (AVX2 and FMA), bit for bit gemm's.
+//! - `elu` (private): the activation and its gradient; an AVX2 loop bit for bit the
+//!   scalar one.
 //! - `infer` (private): [`PilotNet::predict`] on the CPU, frame by frame in buffers kept
 //!   per thread, candle's forward pass to the bit.
 //! - [`adam`]: Adam in one pass per parameter, candle's AdamW arithmetic to the bit.
@@ -19,6 +23,8 @@
 
 pub mod adam;
 pub mod checkpoint;
+pub mod direct;
+mod elu;
 pub mod error;
 pub mod ewc;
 mod infer;

@@ -1,0 +1,501 @@
+//! Direct convolution: the forward product of [`crate::kernels::conv_forward_image`]
+//! read straight from the image, without writing its im2col matrix and without the
+//! gemm crate packing that matrix again. For PilotNet's first layer (an im2col row of
+//! 75 values against 24 filters) the copies cost more than the arithmetic.
+//!
+//! Bit-identical to the gemm path, by construction and checked at run time. gemm 0.19
+//! reduces each output as one chain of fused multiply-adds over its im2col row, in
+//! order and from zero, in blocks of `kc` values whose length it derives from the
+//! cache sizes; each block's chain is added to the output, which starts as the bias.
+//! This kernel does the same operations in the same order for each output, only with
+//! the operands loaded from where they already lie. Which block length gemm takes for
+//! a shape on this machine is not part of its interface, so [`gemm_block_len`] finds
+//! it: the first time it meets a shape it runs one image both ways and keeps the block
+//! length that gives gemm's bits, or the gemm path where none does. [`plan`] then
+//! takes the direct kernel only for the layers where it is the faster.
+//!
+//! x86-64 with AVX2 and FMA only (checked at run time); everything else takes the gemm
+//! path.
+
+use std::sync::Mutex;
+
+use crate::kernels::{ConvShape, conv_product_image_gemm};
+
+/// Lanes of one AVX2 vector: filters are computed eight at a time.
+const LANES: usize = 8;
+
+/// The most blocks [`gemm_block_len`] tries: gemm's blocks are at least 512 values
+/// long, so rows up to 4,096 values long (PilotNet's longest is 900).
+const MAX_BLOCKS: usize = 8;
+
+/// Output positions per filter from which the direct kernel pays (see [`plan`]).
+pub const MIN_POSITIONS_PER_FILTER: usize = 8;
+
+/// A shape without its batch size: what a block length depends on.
+type ShapeKey = (usize, usize, usize, usize, usize, usize, usize);
+
+/// Block lengths found so far in this process, by shape.
+static BLOCKS: Mutex<Vec<(ShapeKey, Option<usize>)>> = Mutex::new(Vec::new());
+
+/// The block length to run shape `s` with on the direct kernel, or `None` where it
+/// stays on im2col + gemm: where [`gemm_block_len`] finds none, and where the direct
+/// kernel does not pay. Its filters are a transposed copy, made once per batch (once
+/// per frame at inference), while what it saves (writing and packing the im2col
+/// matrix) grows with the output positions; so it takes the layers with at least
+/// [`MIN_POSITIONS_PER_FILTER`] positions per filter. Measured on one image (AVX2, 2
+/// cores, best of 40 rounds, gemm path against direct, plus the transposition):
+/// PilotNet's conv1 (3,038 positions, 24 filters) 215 against 138 us + 1.5; conv2
+/// (658, 36) 462 against 400 + 7; conv3 (110, 48) 126-129 against 129-136 + 25;
+/// conv4 (60, 64) 46 against 37 + 15. Either way the bits are the same.
+pub fn plan(s: &ConvShape) -> Option<usize> {
+    if s.positions() < MIN_POSITIONS_PER_FILTER * s.k {
+        return None;
+    }
+    gemm_block_len(s)
+}
+
+/// The block length for which the direct kernel gives gemm's bits for shape `s` on
+/// this machine, or `None` (a CPU without AVX2 and FMA, a shape gemm sends to another
+/// kernel, or no block length that matches). Found once per shape and process, by
+/// running one image of made-up values both ways.
+pub fn gemm_block_len(s: &ConvShape) -> Option<usize> {
+    let key = (s.h, s.w, s.c, s.k, s.kh, s.kw, s.stride);
+    let mut found = BLOCKS
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    if let Some(&(_, kc)) = found.iter().find(|(k, _)| *k == key) {
+        return kc;
+    }
+    let kc = probe(&ConvShape { n: 1, ..*s });
+    found.push((key, kc));
+    kc
+}
+
+/// Whether this shape can take the direct kernel at all. The conditions mirror gemm's
+/// dispatch: it has its own kernels for rows of 1 or 2 values, for a single output
+/// position (a matrix-vector product) and for products of at most 16 x 16 outputs
+/// (horizontal dot products, another order).
+pub fn eligible(s: &ConvShape) -> bool {
+    let (kdim, p, k) = (s.kdim(), s.positions(), s.k);
+    kdim >= 3 && p > 1 && k > 0 && p * k > 16 * 16 && cpu_has_avx2_fma()
+}
+
+fn cpu_has_avx2_fma() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// gemm's blocks for `blocks` blocks over a row of `kdim`: `kdim / blocks` rounded up.
+fn block_len(kdim: usize, blocks: usize) -> usize {
+    kdim.div_ceil(blocks)
+}
+
+fn probe(s: &ConvShape) -> Option<usize> {
+    if !eligible(s) {
+        return None;
+    }
+    // Values with full mantissas of both signs, so that sums in another order or with
+    // another rounding differ in some output.
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let mut next = move || {
+        state = state
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        ((state >> 40) as f32 / (1u64 << 24) as f32) - 0.5
+    };
+    let x: Vec<f32> = (0..s.x_len()).map(|_| next()).collect();
+    let w: Vec<f32> = (0..s.w_len()).map(|_| next() * 0.1).collect();
+    let b: Vec<f32> = (0..s.k).map(|_| next()).collect();
+    let mut want = vec![0.0f32; s.y_len()];
+    let mut cols = Vec::new();
+    conv_product_image_gemm(&x, &w, &b, s, &mut want, &mut cols);
+    let mut got = vec![0.0f32; s.y_len()];
+    let kdim = s.kdim();
+    let mut tried = 0;
+    for blocks in 1..=MAX_BLOCKS.min(kdim) {
+        let kc = block_len(kdim, blocks);
+        if kc == tried {
+            continue;
+        }
+        tried = kc;
+        let filters = Filters::new(&w, s, kc);
+        conv_forward_image(&x, &filters, &b, s, &mut got);
+        if got
+            .iter()
+            .zip(&want)
+            .all(|(g, w)| g.to_bits() == w.to_bits())
+        {
+            return Some(kc);
+        }
+    }
+    None
+}
+
+/// A layer's filters laid out for the direct kernel: `[kdim][kp]`, each im2col
+/// position's weights for every filter side by side (one vector load per 8 filters),
+/// `kp` the filter count rounded up to whole vectors with zeros; and the block length
+/// to reduce in ([`plan`], [`gemm_block_len`]).
+#[derive(Debug, Clone)]
+pub struct Filters {
+    wt: Vec<f32>,
+    kp: usize,
+    kc: usize,
+}
+
+impl Filters {
+    /// From `w` as `[k][kdim]` and a block length of [`plan`] or [`gemm_block_len`].
+    pub fn new(w: &[f32], s: &ConvShape, kc: usize) -> Self {
+        let (k, kdim) = (s.k, s.kdim());
+        assert_eq!(w.len(), k * kdim);
+        assert!(kc > 0, "direct convolution: a block of no values");
+        let kp = k.next_multiple_of(LANES);
+        let mut wt = vec![0.0f32; kdim * kp];
+        // Row by row of the result: its writes in order, its reads one value from
+        // each filter, the same cache lines again for the next row.
+        for (j, row) in wt.chunks_exact_mut(kp).enumerate() {
+            for (v, filter) in row.iter_mut().zip(w.chunks_exact(kdim)) {
+                *v = filter[j];
+            }
+        }
+        Self { wt, kp, kc }
+    }
+}
+
+/// One image: `y_img[p][k] = b + conv(x_img, w)`, before any activation, with `filters`
+/// made for this shape. Only for [`eligible`] shapes (panics otherwise).
+#[expect(
+    unsafe_code,
+    reason = "the call into the AVX2 kernel, after its checks"
+)]
+pub fn conv_forward_image(
+    x_img: &[f32],
+    filters: &Filters,
+    b: &[f32],
+    s: &ConvShape,
+    y_img: &mut [f32],
+) {
+    assert!(eligible(s), "direct convolution: unsupported shape {s:?}");
+    assert_eq!(x_img.len(), s.h * s.w * s.c);
+    assert_eq!(filters.wt.len(), s.kdim() * filters.kp);
+    assert_eq!(filters.kp, s.k.next_multiple_of(LANES));
+    assert_eq!(b.len(), s.k);
+    assert_eq!(y_img.len(), s.positions() * s.k);
+    for row in y_img.chunks_exact_mut(s.k) {
+        row.copy_from_slice(b);
+    }
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: `eligible` checked that this CPU has AVX2 and FMA, and the asserts above
+    // give every buffer the length of its shape, which is all `image` reads or writes.
+    unsafe {
+        x86::image(x_img, filters, s, y_img);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[expect(
+    unsafe_code,
+    reason = "AVX2 intrinsics and unchecked loads in the inner loop of the convolution"
+)]
+mod x86 {
+    use std::arch::x86_64::{
+        __m256, _mm256_add_ps, _mm256_broadcast_ss, _mm256_fmadd_ps, _mm256_loadu_ps,
+        _mm256_setzero_ps, _mm256_storeu_ps,
+    };
+
+    use super::{Filters, LANES};
+    use crate::kernels::ConvShape;
+
+    /// [`super::conv_forward_image`] after its checks, `y` holding the bias: blocks of
+    /// up to three vectors of filters; for each block, tiles of consecutive output
+    /// positions (running on across output rows) as wide as the registers allow. The
+    /// 16 vector registers hold the accumulators (positions x vectors), the block's
+    /// filter vectors and one broadcast input value.
+    ///
+    /// # Safety
+    /// AVX2 and FMA are available; `x` and `y` have the lengths of `s`'s image and one
+    /// image's output, `filters` was made for `s`.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn image(x: &[f32], filters: &Filters, s: &ConvShape, y: &mut [f32]) {
+        let (positions, kp) = (s.positions(), filters.kp);
+        // Tiles of up to `$wide` positions with `$nv` vectors of filters.
+        macro_rules! tiles {
+            ($f:expr, $nv:literal, $wide:literal; $($p:literal)+) => {{
+                let mut pos = 0;
+                while pos < positions {
+                    let p = (positions - pos).min($wide);
+                    // SAFETY: the caller's lengths; `pos + p <= positions` and
+                    // `f + 8 nv <= kp` keep every index inside them.
+                    unsafe {
+                        match p {
+                            $($p => tile::<$p, $nv>(x, filters, s, (pos, $f), y),)+
+                            _ => unreachable!("tiles are 1 to {} wide", $wide),
+                        }
+                    }
+                    pos += p;
+                }
+            }};
+        }
+        let mut f = 0;
+        while f < kp {
+            let nv = ((kp - f) / LANES).min(3);
+            match nv {
+                3 => tiles!(f, 3, 3; 1 2 3),
+                2 => tiles!(f, 2, 5; 1 2 3 4 5),
+                _ => tiles!(f, 1, 8; 1 2 3 4 5 6 7 8),
+            }
+            f += nv * LANES;
+        }
+    }
+
+    /// Output positions `pos..pos + P`, filters `f..f + 8 NV` (of the padded `kp`):
+    /// for each output, block by block, one FMA chain over the block's im2col values
+    /// in order (kernel row, then column, then channel), from zero, then added to the
+    /// output: gemm's operations, in gemm's order. Padding filters are computed and
+    /// not stored.
+    ///
+    /// # Safety
+    /// As [`image`], and the tile inside the output: `pos + P <= positions`,
+    /// `f + 8 NV <= kp`.
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    unsafe fn tile<const P: usize, const NV: usize>(
+        x: &[f32],
+        filters: &Filters,
+        s: &ConvShape,
+        (pos, f): (usize, usize),
+        y: &mut [f32],
+    ) {
+        let (k, kp, kdim, run, ow) = (s.k, filters.kp, s.kdim(), s.kw * s.c, s.ow());
+        // Each position's first value of kernel row 0.
+        let origin: [usize; P] = std::array::from_fn(|p| {
+            let (oy, ox) = ((pos + p) / ow, (pos + p) % ow);
+            (oy * s.stride * s.w + ox * s.stride) * s.c
+        });
+        let mut k0 = 0;
+        while k0 < kdim {
+            let k1 = (k0 + filters.kc).min(kdim);
+            let mut acc = [[_mm256_setzero_ps(); NV]; P];
+            // The block's values, in order: a partial kernel row, whole rows, a
+            // partial row (each part possibly empty).
+            let mut kk = k0;
+            while kk < k1 {
+                let (ky, j0) = (kk / run, kk % run);
+                let (rows, len) = if j0 == 0 && k1 - kk >= run {
+                    ((k1 - kk) / run, run)
+                } else {
+                    (1, run.min(j0 + (k1 - kk)) - j0)
+                };
+                let at = ky * s.w * s.c + j0;
+                // SAFETY: the values read, `origin[p] + (ky + r) w c + j` for `r <
+                // rows`, `p < P` and `j0 <= j < j0 + len <= run`, are kernel row
+                // `ky + r < kh` under output position `pos + p < positions`: inside
+                // the image. The weights read, `((ky + r) run + j) kp + f + 8 v` for
+                // `v < NV`, stay below `kdim kp`.
+                unsafe {
+                    let xs: [*const f32; P] =
+                        std::array::from_fn(|p| x.as_ptr().add(origin[p] + at));
+                    let wp = filters.wt.as_ptr().add((ky * run + j0) * kp + f);
+                    let strides = (kp, s.w * s.c, run * kp);
+                    chain::<P, NV>(xs, wp, strides, (rows, len), &mut acc);
+                }
+                kk += rows * len;
+            }
+            // The block's sums added to the outputs, the real filters only.
+            for (p, acc) in acc.iter().enumerate() {
+                let base = (pos + p) * k + f;
+                for (v, a) in acc.iter().enumerate() {
+                    let lo = f + v * LANES;
+                    if lo + LANES <= k {
+                        // SAFETY: filters `lo..lo + 8 <= k` of an output position
+                        // inside the image's output.
+                        unsafe {
+                            let out = y.as_mut_ptr().add(base + v * LANES);
+                            _mm256_storeu_ps(out, _mm256_add_ps(_mm256_loadu_ps(out), *a));
+                        }
+                    } else if lo < k {
+                        let mut lanes = [0.0f32; LANES];
+                        // SAFETY: a local array of eight values.
+                        unsafe { _mm256_storeu_ps(lanes.as_mut_ptr(), *a) };
+                        let out = &mut y[base + v * LANES..base + k - f];
+                        for (o, l) in out.iter_mut().zip(lanes) {
+                            *o += l;
+                        }
+                    }
+                }
+            }
+            k0 = k1;
+        }
+    }
+
+    /// The FMA chains of one tile over `rows` kernel rows of `len` values: step `j` of
+    /// row `r` multiplies the value at `xs[p] + r xrow + j` (position `p`) by the eight
+    /// filters at `wp + r wrow + j kp + 8 v` and adds it to `acc[p][v]`. Its own
+    /// function, with the accumulators in locals, so that LLVM keeps them in
+    /// registers: inlined into the tile's block loop it spilled and shuffled them and
+    /// ran at half the speed.
+    ///
+    /// # Safety
+    /// AVX2 and FMA are available; every value named above is readable.
+    #[target_feature(enable = "avx2,fma")]
+    #[inline(never)]
+    unsafe fn chain<const P: usize, const NV: usize>(
+        xs: [*const f32; P],
+        wp: *const f32,
+        (kp, xrow, wrow): (usize, usize, usize),
+        (rows, len): (usize, usize),
+        acc: &mut [[__m256; NV]; P],
+    ) {
+        let mut a = *acc;
+        for r in 0..rows {
+            for j in 0..len {
+                // SAFETY: the caller's promise, for `r < rows` and `j < len`.
+                unsafe {
+                    let wj = wp.add(r * wrow + j * kp);
+                    let mut wv = [_mm256_setzero_ps(); NV];
+                    for (v, w) in wv.iter_mut().enumerate() {
+                        *w = _mm256_loadu_ps(wj.add(v * LANES));
+                    }
+                    for (a, x) in a.iter_mut().zip(&xs) {
+                        let xv: __m256 = _mm256_broadcast_ss(&*x.add(r * xrow + j));
+                        for (a, w) in a.iter_mut().zip(&wv) {
+                            *a = _mm256_fmadd_ps(xv, *w, *a);
+                        }
+                    }
+                }
+            }
+        }
+        *acc = a;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn data(len: usize, seed: u64) -> Vec<f32> {
+        let mut state = seed.wrapping_mul(0x2545_f491_4f6c_dd1d) | 1;
+        (0..len)
+            .map(|_| {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 40) as f32 / (1u64 << 24) as f32 - 0.5
+            })
+            .collect()
+    }
+
+    fn shape(
+        h: usize,
+        w: usize,
+        c: usize,
+        k: usize,
+        kh: usize,
+        kw: usize,
+        stride: usize,
+    ) -> ConvShape {
+        ConvShape {
+            n: 1,
+            h,
+            w,
+            c,
+            k,
+            kh,
+            kw,
+            stride,
+        }
+    }
+
+    /// PilotNet's four layers and shapes that reach every branch: filters that are
+    /// not whole vectors (4, 12, 36), one, two and several blocks of vectors, rows of
+    /// 3 to 1,200 values (one to three gemm blocks, partial kernel rows at block
+    /// edges), strides 1 to 3, tiles cut short at the end of the image.
+    fn shapes() -> Vec<ConvShape> {
+        vec![
+            shape(66, 200, 3, 24, 5, 5, 2),
+            shape(31, 98, 24, 36, 5, 5, 2),
+            shape(14, 47, 36, 48, 5, 5, 2),
+            shape(5, 22, 48, 64, 3, 3, 1),
+            shape(9, 40, 1, 4, 1, 3, 1),
+            shape(11, 13, 3, 12, 3, 3, 2),
+            shape(20, 23, 8, 8, 2, 3, 3),
+            shape(12, 30, 40, 20, 3, 3, 1),
+            shape(9, 31, 48, 40, 5, 5, 1),
+            shape(7, 19, 56, 72, 4, 5, 1),
+        ]
+    }
+
+    #[test]
+    fn the_direct_kernel_gives_the_gemm_paths_bits() {
+        if !cpu_has_avx2_fma() {
+            eprintln!("no AVX2 and FMA here: the direct kernel is never taken");
+            assert!(shapes().iter().all(|s| plan(s).is_none()));
+            return;
+        }
+        for (i, s) in shapes().iter().enumerate() {
+            assert!(eligible(s), "{s:?}");
+            let kc = gemm_block_len(s).unwrap_or_else(|| panic!("no block length for {s:?}"));
+            // Data the probe did not see.
+            let seed = 100 + i as u64;
+            let (x, b) = (data(s.x_len(), seed), data(s.k, seed + 1));
+            let w: Vec<f32> = data(s.w_len(), seed + 2).iter().map(|v| v * 0.2).collect();
+            let mut want = vec![0.0; s.y_len()];
+            conv_product_image_gemm(&x, &w, &b, s, &mut want, &mut Vec::new());
+            let mut got = vec![f32::NAN; s.y_len()];
+            conv_forward_image(&x, &Filters::new(&w, s, kc), &b, s, &mut got);
+            for (j, (g, w)) in got.iter().zip(&want).enumerate() {
+                assert_eq!(
+                    g.to_bits(),
+                    w.to_bits(),
+                    "{s:?} (block {kc}), output {j}: {g} against {w}"
+                );
+            }
+        }
+    }
+
+    /// A block length other than gemm's changes the bits: the probe can tell them
+    /// apart, so the block length it keeps is gemm's, not the first it tried.
+    #[test]
+    fn another_block_length_gives_other_bits() {
+        if !cpu_has_avx2_fma() {
+            return;
+        }
+        let s = shape(14, 47, 36, 48, 5, 5, 2);
+        let kc = gemm_block_len(&s).expect("conv3 has a block length");
+        let (x, b) = (data(s.x_len(), 7), data(s.k, 8));
+        let w: Vec<f32> = data(s.w_len(), 9).iter().map(|v| v * 0.2).collect();
+        let run = |kc| {
+            let mut y = vec![0.0; s.y_len()];
+            conv_forward_image(&x, &Filters::new(&w, &s, kc), &b, &s, &mut y);
+            y
+        };
+        let other = if kc == s.kdim() {
+            s.kdim().div_ceil(2)
+        } else {
+            s.kdim()
+        };
+        let (a, o) = (run(kc), run(other));
+        assert!(a.iter().zip(&o).any(|(a, o)| a.to_bits() != o.to_bits()));
+    }
+
+    #[test]
+    fn the_plan_takes_the_layers_with_many_positions_per_filter() {
+        let [c1, c2, c3, c4, ..] = shapes()[..] else {
+            unreachable!()
+        };
+        let has = cpu_has_avx2_fma();
+        assert_eq!(plan(&c1).is_some(), has);
+        assert_eq!(plan(&c2).is_some(), has);
+        assert_eq!(plan(&c3), None);
+        assert_eq!(plan(&c4), None);
+        // gemm's own kernels for small products: never direct.
+        assert!(!eligible(&shape(3, 10, 3, 8, 3, 3, 1)));
+        assert!(!eligible(&shape(5, 5, 2, 16, 5, 5, 1)));
+        assert!(!eligible(&shape(6, 40, 1, 8, 1, 2, 1)));
+    }
+}
