@@ -3,12 +3,18 @@
 //! whole training step through candle and through the fused step (step.rs).
 //! `cargo run --release -p lanekeep-policy --example layers [threads]`; with
 //! `LAYERS_FUSED_ONLY=1` it times only the fused step (31 repeats), for `perf record`.
+//! A second table compares, for one image, each layer's forward product through im2col
+//! and gemm with the direct kernel (`direct.rs`), the figures behind its `plan`.
 
 use std::time::Instant;
 
 use candle_core::{Device, Tensor};
 use candle_nn::optim::ParamsAdamW;
-use lanekeep_policy::kernels::{ConvShape, conv_backward_flat, conv_forward, flat_backward_len};
+use lanekeep_policy::direct;
+use lanekeep_policy::kernels::{
+    ConvShape, ForwardFilters, conv_backward_flat, conv_forward, conv_forward_image,
+    flat_backward_len,
+};
 use lanekeep_policy::step::FusedTrainer;
 use lanekeep_policy::{Architecture, Dropout, FRAME_BYTES, PilotNet, images_to_tensor};
 use rand::SeedableRng;
@@ -99,6 +105,7 @@ fn main() {
             total += fwd + bwd;
             (h, w, c) = (s.oh(), s.ow(), s.k);
         }
+        forward_paths(&arch);
         let dev = Device::Cpu;
         let net = PilotNet::new(arch, 1, &dev).expect("net");
         let frames: Vec<u8> = (0..n * FRAME_BYTES).map(|i| (i % 251) as u8).collect();
@@ -137,4 +144,66 @@ fn main() {
             step - total
         );
     });
+}
+
+/// One image's forward product per layer (bias, no activation): im2col + gemm against
+/// the direct kernel where the CPU has it, best of 40 interleaved rounds of 5 (the
+/// minimum, the least disturbed by a shared machine), and the direct filters'
+/// transposition, paid once per batch.
+fn forward_paths(arch: &Architecture) {
+    println!("\none image's forward product   im2col+gemm us   direct us   filters us   plan");
+    let (mut h, mut w, mut c) = (66, 200, 3);
+    for (i, conv) in arch.convs.iter().enumerate() {
+        let s = ConvShape {
+            n: 1,
+            h,
+            w,
+            c,
+            k: conv.filters,
+            kh: conv.kernel,
+            kw: conv.kernel,
+            stride: conv.stride,
+        };
+        (h, w, c) = (s.oh(), s.ow(), s.k);
+        let (x, wt, b) = (data(s.x_len()), data(s.w_len()), data(s.k));
+        let mut y = vec![0.0f32; s.y_len()];
+        let mut cols = Vec::new();
+        let gemm = ForwardFilters::Gemm(&wt);
+        let Some(kc) = direct::gemm_block_len(&s) else {
+            println!("conv{}: no direct kernel on this CPU", i + 1);
+            continue;
+        };
+        let fast = ForwardFilters::Direct(direct::Filters::new(&wt, &s, kc));
+        let best_us = |f: &mut dyn FnMut()| {
+            let t0 = Instant::now();
+            for _ in 0..5 {
+                f();
+            }
+            t0.elapsed().as_secs_f64() * 1e6 / 5.0
+        };
+        let (mut tg, mut td, mut tf) = (f64::MAX, f64::MAX, f64::MAX);
+        for _ in 0..40 {
+            tg = tg.min(best_us(&mut || {
+                conv_forward_image(&x, &gemm, &b, &s, false, &mut y, &mut cols);
+            }));
+            td = td.min(best_us(&mut || {
+                conv_forward_image(&x, &fast, &b, &s, false, &mut y, &mut cols);
+            }));
+            tf = tf.min(best_us(&mut || {
+                std::hint::black_box(direct::Filters::new(&wt, &s, kc));
+            }));
+        }
+        let plan = if direct::plan(&s).is_some() {
+            "direct"
+        } else {
+            "gemm"
+        };
+        println!(
+            "conv{} ({:>4} positions, {:>2} filters) {tg:14.1} {td:11.1} {tf:12.1}   {plan}",
+            i + 1,
+            s.positions(),
+            s.k
+        );
+    }
+    println!();
 }
