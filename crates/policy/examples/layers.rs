@@ -3,20 +3,20 @@
 //! whole training step through candle and through the fused step (step.rs).
 //! `cargo run --release -p lanekeep-policy --example layers [threads]`; with
 //! `LAYERS_FUSED_ONLY=1` it times only the fused step (31 repeats), for `perf record`.
-//! A second table compares, for one image, each layer's forward product through im2col
-//! and gemm with the direct kernel (`direct.rs`), the figures behind its `plan`.
+//! Two more tables compare, for one image, each layer's forward product and weight
+//! gradient through im2col and gemm with the direct kernels (`direct.rs`, `wgrad.rs`).
 
 use std::time::Instant;
 
 use candle_core::{Device, Tensor};
 use candle_nn::optim::ParamsAdamW;
-use lanekeep_policy::direct;
 use lanekeep_policy::kernels::{
     ConvShape, ForwardFilters, conv_backward_flat, conv_forward, conv_forward_image,
     flat_backward_len,
 };
 use lanekeep_policy::step::FusedTrainer;
 use lanekeep_policy::{Architecture, Dropout, FRAME_BYTES, PilotNet, images_to_tensor};
+use lanekeep_policy::{direct, wgrad};
 use rand::SeedableRng;
 
 fn median_ms(repeat: usize, mut f: impl FnMut()) -> f64 {
@@ -106,6 +106,7 @@ fn main() {
             (h, w, c) = (s.oh(), s.ow(), s.k);
         }
         forward_paths(&arch);
+        weight_grad_paths(&arch);
         let dev = Device::Cpu;
         let net = PilotNet::new(arch, 1, &dev).expect("net");
         let frames: Vec<u8> = (0..n * FRAME_BYTES).map(|i| (i % 251) as u8).collect();
@@ -151,7 +152,9 @@ fn main() {
 /// minimum, the least disturbed by a shared machine), and the direct filters'
 /// transposition, paid once per batch.
 fn forward_paths(arch: &Architecture) {
-    println!("\none image's forward product   im2col+gemm us   direct us   filters us   plan");
+    println!(
+        "\none image's forward product   im2col+gemm us   direct us   filters us   block   plan"
+    );
     let (mut h, mut w, mut c) = (66, 200, 3);
     for (i, conv) in arch.convs.iter().enumerate() {
         let s = ConvShape {
@@ -199,7 +202,63 @@ fn forward_paths(arch: &Architecture) {
             "gemm"
         };
         println!(
-            "conv{} ({:>4} positions, {:>2} filters) {tg:14.1} {td:11.1} {tf:12.1}   {plan}",
+            "conv{} ({:>4} positions, {:>2} filters) {tg:14.1} {td:11.1} {tf:12.1} {kc:7}   {plan}",
+            i + 1,
+            s.positions(),
+            s.k
+        );
+    }
+    println!();
+}
+
+/// One image's weight gradient per layer: im2col + gemm against the direct kernel,
+/// best of 40 interleaved rounds of 5, and whether their bits agree.
+fn weight_grad_paths(arch: &Architecture) {
+    println!("one image's weight gradient   im2col+gemm us   direct us   same bits   block   plan");
+    let (mut h, mut w, mut c) = (66, 200, 3);
+    for (i, conv) in arch.convs.iter().enumerate() {
+        let s = ConvShape {
+            n: 1,
+            h,
+            w,
+            c,
+            k: conv.filters,
+            kh: conv.kernel,
+            kw: conv.kernel,
+            stride: conv.stride,
+        };
+        (h, w, c) = (s.oh(), s.ow(), s.k);
+        let (x, dy) = (data(s.x_len()), data(s.y_len()));
+        let Some(kc) = wgrad::gemm_block_len(&s) else {
+            println!("conv{}: no direct weight gradient on this CPU", i + 1);
+            continue;
+        };
+        let (mut a, mut b) = (vec![0.0f32; s.w_len()], vec![0.0f32; s.w_len()]);
+        let mut cols = Vec::new();
+        let best_us = |f: &mut dyn FnMut()| {
+            let t0 = Instant::now();
+            for _ in 0..5 {
+                f();
+            }
+            t0.elapsed().as_secs_f64() * 1e6 / 5.0
+        };
+        let (mut tg, mut td) = (f64::MAX, f64::MAX);
+        for _ in 0..40 {
+            tg = tg.min(best_us(&mut || {
+                lanekeep_policy::kernels::weight_grad_image_gemm(&x, &dy, &s, &mut a, &mut cols);
+            }));
+            td = td.min(best_us(&mut || {
+                wgrad::weight_grad_image(&x, &dy, &s, kc, &mut b)
+            }));
+        }
+        let same = a.iter().zip(&b).all(|(a, b)| a.to_bits() == b.to_bits());
+        let plan = if wgrad::plan(&s).is_some() {
+            "direct"
+        } else {
+            "gemm"
+        };
+        println!(
+            "conv{} ({:>4} positions, {:>2} filters) {tg:14.1} {td:11.1} {same:>11} {kc:7}   {plan}",
             i + 1,
             s.positions(),
             s.k

@@ -24,10 +24,6 @@ use crate::kernels::{ConvShape, conv_product_image_gemm};
 /// Lanes of one AVX2 vector: filters are computed eight at a time.
 const LANES: usize = 8;
 
-/// The most blocks [`gemm_block_len`] tries: gemm's blocks are at least 512 values
-/// long, so rows up to 4,096 values long (PilotNet's longest is 900).
-const MAX_BLOCKS: usize = 8;
-
 /// Output positions per filter from which the direct kernel pays (see [`plan`]).
 pub const MIN_POSITIONS_PER_FILTER: usize = 8;
 
@@ -80,7 +76,8 @@ pub fn eligible(s: &ConvShape) -> bool {
     kdim >= 3 && p > 1 && k > 0 && p * k > 16 * 16 && cpu_has_avx2_fma()
 }
 
-fn cpu_has_avx2_fma() -> bool {
+/// Whether this CPU runs the AVX2 + FMA kernels (never, off x86-64).
+pub(crate) fn cpu_has_avx2_fma() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
@@ -91,39 +88,35 @@ fn cpu_has_avx2_fma() -> bool {
     }
 }
 
-/// gemm's blocks for `blocks` blocks over a row of `kdim`: `kdim / blocks` rounded up.
-fn block_len(kdim: usize, blocks: usize) -> usize {
-    kdim.div_ceil(blocks)
+/// The block lengths gemm 0.19 may take for a reduction of `depth` values, longest
+/// first: the whole of it; `depth / n` rounded up for `n` equal blocks of at least
+/// 512 (its cache-derived split, allowing blocks down to 256 for a margin); and blocks
+/// of exactly 512 (its split for products of at most 64 x 64 outputs).
+pub(crate) fn block_candidates(depth: usize) -> Vec<usize> {
+    let mut out: Vec<usize> = (1..=depth.div_ceil(256))
+        .map(|n| depth.div_ceil(n))
+        .chain([512.min(depth)])
+        .collect();
+    out.sort_unstable_by(|a, b| b.cmp(a));
+    out.dedup();
+    out
 }
 
 fn probe(s: &ConvShape) -> Option<usize> {
     if !eligible(s) {
         return None;
     }
-    // Values with full mantissas of both signs, so that sums in another order or with
-    // another rounding differ in some output.
-    let mut state = 0x9e37_79b9_7f4a_7c15u64;
-    let mut next = move || {
-        state = state
-            .wrapping_mul(6_364_136_223_846_793_005)
-            .wrapping_add(1_442_695_040_888_963_407);
-        ((state >> 40) as f32 / (1u64 << 24) as f32) - 0.5
-    };
-    let x: Vec<f32> = (0..s.x_len()).map(|_| next()).collect();
-    let w: Vec<f32> = (0..s.w_len()).map(|_| next() * 0.1).collect();
-    let b: Vec<f32> = (0..s.k).map(|_| next()).collect();
+    let x = probe_values(s.x_len(), 0x9e37_79b9_7f4a_7c15);
+    let w: Vec<f32> = probe_values(s.w_len(), 0x6a09_e667_f3bc_c908)
+        .iter()
+        .map(|v| v * 0.1)
+        .collect();
+    let b = probe_values(s.k, 0xbb67_ae85_84ca_a73b);
     let mut want = vec![0.0f32; s.y_len()];
     let mut cols = Vec::new();
     conv_product_image_gemm(&x, &w, &b, s, &mut want, &mut cols);
     let mut got = vec![0.0f32; s.y_len()];
-    let kdim = s.kdim();
-    let mut tried = 0;
-    for blocks in 1..=MAX_BLOCKS.min(kdim) {
-        let kc = block_len(kdim, blocks);
-        if kc == tried {
-            continue;
-        }
-        tried = kc;
+    for kc in block_candidates(s.kdim()) {
         let filters = Filters::new(&w, s, kc);
         conv_forward_image(&x, &filters, &b, s, &mut got);
         if got
@@ -135,6 +128,20 @@ fn probe(s: &ConvShape) -> Option<usize> {
         }
     }
     None
+}
+
+/// Made-up values for a probe: full mantissas of both signs in [-0.5, 0.5), so that
+/// sums in another order or with another rounding differ in some output.
+pub(crate) fn probe_values(len: usize, seed: u64) -> Vec<f32> {
+    let mut state = seed;
+    (0..len)
+        .map(|_| {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            ((state >> 40) as f32 / (1u64 << 24) as f32) - 0.5
+        })
+        .collect()
 }
 
 /// A layer's filters laid out for the direct kernel: `[kdim][kp]`, each im2col
@@ -413,8 +420,8 @@ mod tests {
 
     /// PilotNet's four layers and shapes that reach every branch: filters that are
     /// not whole vectors (4, 12, 36), one, two and several blocks of vectors, rows of
-    /// 3 to 1,200 values (one to three gemm blocks, partial kernel rows at block
-    /// edges), strides 1 to 3, tiles cut short at the end of the image.
+    /// 3 to 1,200 values (one to three gemm blocks of either kind, partial kernel rows
+    /// at block edges), strides 1 to 3, tiles cut short at the end of the image.
     fn shapes() -> Vec<ConvShape> {
         vec![
             shape(66, 200, 3, 24, 5, 5, 2),
@@ -427,6 +434,8 @@ mod tests {
             shape(12, 30, 40, 20, 3, 3, 1),
             shape(9, 31, 48, 40, 5, 5, 1),
             shape(7, 19, 56, 72, 4, 5, 1),
+            // At most 64 x 64 outputs and a row past 512: gemm's fixed blocks of 512.
+            shape(8, 12, 40, 16, 5, 5, 1),
         ]
     }
 

@@ -11,8 +11,8 @@
 
 use rayon::prelude::*;
 
-use crate::direct;
 pub use crate::elu::{elu_backward, elu_backward_in_place, elu_in_place};
+use crate::{direct, wgrad};
 
 /// Shape of one convolution.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -317,6 +317,37 @@ pub fn linear_forward_then_bias(
     }
 }
 
+/// One image's weight gradient through im2col and gemm: `dw[k x kdim] = dy^T[k x p] *
+/// cols[p x kdim]` (`dw` overwritten), with `cols` as scratch. [`crate::wgrad`] checks
+/// itself against this.
+pub fn weight_grad_image_gemm(
+    x_img: &[f32],
+    dy_img: &[f32],
+    s: &ConvShape,
+    dw: &mut [f32],
+    cols: &mut Vec<f32>,
+) {
+    let (p, k, kdim) = (s.positions(), s.k, s.kdim());
+    assert_eq!(x_img.len(), s.h * s.w * s.c);
+    assert_eq!(dy_img.len(), p * k);
+    assert_eq!(dw.len(), k * kdim);
+    if cols.len() < p * kdim {
+        cols.resize(p * kdim, 0.0);
+    }
+    let cols = &mut cols[..p * kdim];
+    im2col_image(x_img, s, cols);
+    gemm(
+        (k, kdim, p),
+        dw,
+        (kdim, 1),
+        dy_img,
+        (1, k),
+        cols,
+        (kdim, 1),
+        false,
+    );
+}
+
 /// Gradients of a convolution given `dy` (the gradient of its pre-activation output):
 /// `(dx, dw, db)`; `dx` is empty when `need_dx` is false (the first layer: its input is
 /// the image, which needs no gradient).
@@ -400,26 +431,22 @@ pub fn conv_backward_into(
     } else {
         (0..n).map(|_| None).collect()
     };
+    // The weight gradient skips im2col where the direct kernel gives gemm's bits.
+    let wgrad_kc = wgrad::plan(s);
     x.par_chunks(img_in)
         .zip(dy.par_chunks(p * k))
         .zip(pdw.par_chunks_mut(dw_len))
         .zip(pdb.par_chunks_mut(k))
         .zip(dx_parts.into_par_iter())
         .for_each_init(
-            || vec![0.0f32; p * kdim],
+            // im2col scratch, grown by the first image that needs it (the direct weight
+            // gradient does not).
+            Vec::new,
             |cols, ((((x_img, dy_img), dw), db), dx_img)| {
-                im2col_image(x_img, s, cols);
-                // dw[k x kdim] = dy^T[k x p] * cols[p x kdim]
-                gemm(
-                    (k, kdim, p),
-                    dw,
-                    (kdim, 1),
-                    dy_img,
-                    (1, k),
-                    cols,
-                    (kdim, 1),
-                    false,
-                );
+                match wgrad_kc {
+                    Some(kc) => wgrad::weight_grad_image(x_img, dy_img, s, kc, dw),
+                    None => weight_grad_image_gemm(x_img, dy_img, s, dw, cols),
+                }
                 db.fill(0.0);
                 for row in dy_img.chunks_exact(k) {
                     for (a, v) in db.iter_mut().zip(row) {
@@ -428,6 +455,9 @@ pub fn conv_backward_into(
                 }
                 if let Some(dx_img) = dx_img {
                     // dcols[p x kdim] = dy[p x k] * w[k x kdim], then scatter-add (col2im).
+                    if cols.len() < p * kdim {
+                        cols.resize(p * kdim, 0.0);
+                    }
                     gemm(
                         (p, kdim, k),
                         cols,

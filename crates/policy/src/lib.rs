@@ -10,6 +10,8 @@
 //!   filter without im2col (AVX2 and FMA), bit for bit gemm's.
 //! - `elu` (private): the activation and its gradient; an AVX2 loop bit for bit the
 //!   scalar one.
+//! - [`wgrad`]: the convolutions' weight gradients without im2col (AVX2 and FMA), bit
+//!   for bit gemm's.
 //! - `infer` (private): [`PilotNet::predict`] on the CPU, frame by frame in buffers kept
 //!   per thread, candle's forward pass to the bit.
 //! - [`adam`]: Adam in one pass per parameter, candle's AdamW arithmetic to the bit.
@@ -34,6 +36,7 @@ pub mod ops;
 pub mod rehearsal;
 pub mod step;
 pub mod train;
+pub mod wgrad;
 
 pub use checkpoint::{Checkpoint, checkpoint_from_bytes, load_checkpoint, save_checkpoint};
 pub use error::{PolicyError, Result};
