@@ -155,19 +155,8 @@ fn forward_paths(arch: &Architecture) {
     println!(
         "\none image's forward product   im2col+gemm us   direct us   filters us   block   plan"
     );
-    let (mut h, mut w, mut c) = (66, 200, 3);
-    for (i, conv) in arch.convs.iter().enumerate() {
-        let s = ConvShape {
-            n: 1,
-            h,
-            w,
-            c,
-            k: conv.filters,
-            kh: conv.kernel,
-            kw: conv.kernel,
-            stride: conv.stride,
-        };
-        (h, w, c) = (s.oh(), s.ow(), s.k);
+    for (i, s) in one_image_shapes(arch).iter().enumerate() {
+        let s = *s;
         let (x, wt, b) = (data(s.x_len()), data(s.w_len()), data(s.k));
         let mut y = vec![0.0f32; s.y_len()];
         let mut cols = Vec::new();
@@ -177,13 +166,6 @@ fn forward_paths(arch: &Architecture) {
             continue;
         };
         let fast = ForwardFilters::Direct(direct::Filters::new(&wt, &s, kc));
-        let best_us = |f: &mut dyn FnMut()| {
-            let t0 = Instant::now();
-            for _ in 0..5 {
-                f();
-            }
-            t0.elapsed().as_secs_f64() * 1e6 / 5.0
-        };
         let (mut tg, mut td, mut tf) = (f64::MAX, f64::MAX, f64::MAX);
         for _ in 0..40 {
             tg = tg.min(best_us(&mut || {
@@ -215,19 +197,8 @@ fn forward_paths(arch: &Architecture) {
 /// best of 40 interleaved rounds of 5, and whether their bits agree.
 fn weight_grad_paths(arch: &Architecture) {
     println!("one image's weight gradient   im2col+gemm us   direct us   same bits   block   plan");
-    let (mut h, mut w, mut c) = (66, 200, 3);
-    for (i, conv) in arch.convs.iter().enumerate() {
-        let s = ConvShape {
-            n: 1,
-            h,
-            w,
-            c,
-            k: conv.filters,
-            kh: conv.kernel,
-            kw: conv.kernel,
-            stride: conv.stride,
-        };
-        (h, w, c) = (s.oh(), s.ow(), s.k);
+    for (i, s) in one_image_shapes(arch).iter().enumerate() {
+        let s = *s;
         let (x, dy) = (data(s.x_len()), data(s.y_len()));
         let Some(kc) = wgrad::gemm_block_len(&s) else {
             println!("conv{}: no direct weight gradient on this CPU", i + 1);
@@ -235,13 +206,6 @@ fn weight_grad_paths(arch: &Architecture) {
         };
         let (mut a, mut b) = (vec![0.0f32; s.w_len()], vec![0.0f32; s.w_len()]);
         let mut cols = Vec::new();
-        let best_us = |f: &mut dyn FnMut()| {
-            let t0 = Instant::now();
-            for _ in 0..5 {
-                f();
-            }
-            t0.elapsed().as_secs_f64() * 1e6 / 5.0
-        };
         let (mut tg, mut td) = (f64::MAX, f64::MAX);
         for _ in 0..40 {
             tg = tg.min(best_us(&mut || {
@@ -265,4 +229,35 @@ fn weight_grad_paths(arch: &Architecture) {
         );
     }
     println!();
+}
+
+/// PilotNet's convolutions at batch 1, layer by layer.
+fn one_image_shapes(arch: &Architecture) -> Vec<ConvShape> {
+    let (mut h, mut w, mut c) = (66, 200, 3);
+    arch.convs
+        .iter()
+        .map(|conv| {
+            let s = ConvShape {
+                n: 1,
+                h,
+                w,
+                c,
+                k: conv.filters,
+                kh: conv.kernel,
+                kw: conv.kernel,
+                stride: conv.stride,
+            };
+            (h, w, c) = (s.oh(), s.ow(), s.k);
+            s
+        })
+        .collect()
+}
+
+/// Microseconds per call of `f`, over 5 calls.
+fn best_us(f: &mut dyn FnMut()) -> f64 {
+    let t0 = Instant::now();
+    for _ in 0..5 {
+        f();
+    }
+    t0.elapsed().as_secs_f64() * 1e6 / 5.0
 }

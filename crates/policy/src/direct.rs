@@ -27,11 +27,38 @@ const LANES: usize = 8;
 /// Output positions per filter from which the direct kernel pays (see [`plan`]).
 pub const MIN_POSITIONS_PER_FILTER: usize = 8;
 
-/// A shape without its batch size: what a block length depends on.
+/// Block lengths found so far in this process, by shape without its batch size (what a
+/// block length depends on): one per kernel.
+pub(crate) struct BlockCache(Mutex<Vec<(ShapeKey, Option<usize>)>>);
+
 type ShapeKey = (usize, usize, usize, usize, usize, usize, usize);
 
-/// Block lengths found so far in this process, by shape.
-static BLOCKS: Mutex<Vec<(ShapeKey, Option<usize>)>> = Mutex::new(Vec::new());
+impl BlockCache {
+    pub(crate) const fn new() -> Self {
+        Self(Mutex::new(Vec::new()))
+    }
+
+    /// The cached block length of `s`, or `probe`'s for one image of it, kept.
+    pub(crate) fn get(
+        &self,
+        s: &ConvShape,
+        probe: fn(&ConvShape) -> Option<usize>,
+    ) -> Option<usize> {
+        let key = (s.h, s.w, s.c, s.k, s.kh, s.kw, s.stride);
+        let mut found = self
+            .0
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        if let Some(&(_, kc)) = found.iter().find(|(k, _)| *k == key) {
+            return kc;
+        }
+        let kc = probe(&ConvShape { n: 1, ..*s });
+        found.push((key, kc));
+        kc
+    }
+}
+
+static BLOCKS: BlockCache = BlockCache::new();
 
 /// The block length to run shape `s` with on the direct kernel, or `None` where it
 /// stays on im2col + gemm: where [`gemm_block_len`] finds none, and where the direct
@@ -55,16 +82,7 @@ pub fn plan(s: &ConvShape) -> Option<usize> {
 /// kernel, or no block length that matches). Found once per shape and process, by
 /// running one image of made-up values both ways.
 pub fn gemm_block_len(s: &ConvShape) -> Option<usize> {
-    let key = (s.h, s.w, s.c, s.k, s.kh, s.kw, s.stride);
-    let mut found = BLOCKS
-        .lock()
-        .unwrap_or_else(std::sync::PoisonError::into_inner);
-    if let Some(&(_, kc)) = found.iter().find(|(k, _)| *k == key) {
-        return kc;
-    }
-    let kc = probe(&ConvShape { n: 1, ..*s });
-    found.push((key, kc));
-    kc
+    BLOCKS.get(s, probe)
 }
 
 /// Whether this shape can take the direct kernel at all. The conditions mirror gemm's
@@ -382,22 +400,11 @@ mod x86 {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn data(len: usize, seed: u64) -> Vec<f32> {
-        let mut state = seed.wrapping_mul(0x2545_f491_4f6c_dd1d) | 1;
-        (0..len)
-            .map(|_| {
-                state ^= state << 13;
-                state ^= state >> 7;
-                state ^= state << 17;
-                (state >> 40) as f32 / (1u64 << 24) as f32 - 0.5
-            })
-            .collect()
-    }
-
-    fn shape(
+    /// A one-image shape (the weight gradient's tests use it too).
+    pub(crate) fn shape(
         h: usize,
         w: usize,
         c: usize,
@@ -451,8 +458,11 @@ mod tests {
             let kc = gemm_block_len(s).unwrap_or_else(|| panic!("no block length for {s:?}"));
             // Data the probe did not see.
             let seed = 100 + i as u64;
-            let (x, b) = (data(s.x_len(), seed), data(s.k, seed + 1));
-            let w: Vec<f32> = data(s.w_len(), seed + 2).iter().map(|v| v * 0.2).collect();
+            let (x, b) = (probe_values(s.x_len(), seed), probe_values(s.k, seed + 1));
+            let w: Vec<f32> = probe_values(s.w_len(), seed + 2)
+                .iter()
+                .map(|v| v * 0.2)
+                .collect();
             let mut want = vec![0.0; s.y_len()];
             conv_product_image_gemm(&x, &w, &b, s, &mut want, &mut Vec::new());
             let mut got = vec![f32::NAN; s.y_len()];
@@ -476,8 +486,8 @@ mod tests {
         }
         let s = shape(14, 47, 36, 48, 5, 5, 2);
         let kc = gemm_block_len(&s).expect("conv3 has a block length");
-        let (x, b) = (data(s.x_len(), 7), data(s.k, 8));
-        let w: Vec<f32> = data(s.w_len(), 9).iter().map(|v| v * 0.2).collect();
+        let (x, b) = (probe_values(s.x_len(), 7), probe_values(s.k, 8));
+        let w: Vec<f32> = probe_values(s.w_len(), 9).iter().map(|v| v * 0.2).collect();
         let run = |kc| {
             let mut y = vec![0.0; s.y_len()];
             conv_forward_image(&x, &Filters::new(&w, &s, kc), &b, &s, &mut y);

@@ -10,19 +10,14 @@
 //! one image both ways, the first time a shape comes. [`plan`] takes it for the layers
 //! where it is the faster: short im2col rows (conv1).
 
-use std::sync::Mutex;
-
-use crate::direct::cpu_has_avx2_fma;
+use crate::direct::{BlockCache, cpu_has_avx2_fma};
 use crate::kernels::{ConvShape, weight_grad_image_gemm};
 
 /// Lanes of one AVX2 vector: filters are computed eight at a time.
 const LANES: usize = 8;
 
-/// A shape without its batch size: what a block length depends on.
-type ShapeKey = (usize, usize, usize, usize, usize, usize, usize);
-
-/// Block lengths found so far in this process, by shape.
-static BLOCKS: Mutex<Vec<(ShapeKey, Option<usize>)>> = Mutex::new(Vec::new());
+/// Block lengths found so far in this process.
+static BLOCKS: BlockCache = BlockCache::new();
 
 /// The longest im2col row whose weight gradient the direct kernel computes.
 pub const MAX_KDIM: usize = 128;
@@ -51,16 +46,7 @@ pub fn eligible(s: &ConvShape) -> bool {
 /// The block length (over output positions) for which the direct kernel gives gemm's
 /// bits for shape `s` on this machine, or `None`. Found once per shape and process.
 pub fn gemm_block_len(s: &ConvShape) -> Option<usize> {
-    let key = (s.h, s.w, s.c, s.k, s.kh, s.kw, s.stride);
-    let mut found = BLOCKS
-        .lock()
-        .unwrap_or_else(std::sync::PoisonError::into_inner);
-    if let Some(&(_, kc)) = found.iter().find(|(k, _)| *k == key) {
-        return kc;
-    }
-    let kc = probe(&ConvShape { n: 1, ..*s });
-    found.push((key, kc));
-    kc
+    BLOCKS.get(s, probe)
 }
 
 fn probe(s: &ConvShape) -> Option<usize> {
@@ -277,27 +263,7 @@ mod x86 {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn shape(
-        h: usize,
-        w: usize,
-        c: usize,
-        k: usize,
-        kh: usize,
-        kw: usize,
-        stride: usize,
-    ) -> ConvShape {
-        ConvShape {
-            n: 1,
-            h,
-            w,
-            c,
-            k,
-            kh,
-            kw,
-            stride,
-        }
-    }
+    use crate::direct::tests::shape;
 
     /// PilotNet's four layers and shapes with filters that are not whole vectors,
     /// reductions of one to several gemm blocks, strides 1-3.
