@@ -16,7 +16,7 @@ use lanekeep_policy::kernels::{
 };
 use lanekeep_policy::step::FusedTrainer;
 use lanekeep_policy::{Architecture, Dropout, FRAME_BYTES, PilotNet, images_to_tensor};
-use lanekeep_policy::{direct, wgrad};
+use lanekeep_policy::{dgrad, direct, wgrad};
 use rand::SeedableRng;
 
 fn median_ms(repeat: usize, mut f: impl FnMut()) -> f64 {
@@ -107,6 +107,7 @@ fn main() {
         }
         forward_paths(&arch);
         weight_grad_paths(&arch);
+        input_grad_paths(&arch);
         let dev = Device::Cpu;
         let net = PilotNet::new(arch, 1, &dev).expect("net");
         let frames: Vec<u8> = (0..n * FRAME_BYTES).map(|i| (i % 251) as u8).collect();
@@ -217,6 +218,45 @@ fn weight_grad_paths(arch: &Architecture) {
         }
         let same = a.iter().zip(&b).all(|(a, b)| a.to_bits() == b.to_bits());
         let plan = if wgrad::plan(&s).is_some() {
+            "direct"
+        } else {
+            "gemm"
+        };
+        println!(
+            "conv{} ({:>4} positions, {:>2} filters) {tg:14.1} {td:11.1} {same:>11} {kc:7}   {plan}",
+            i + 1,
+            s.positions(),
+            s.k
+        );
+    }
+    println!();
+}
+
+/// One image's input gradient per layer with one (conv1 has none): gemm + col2im
+/// against the direct kernel, best of 40 interleaved rounds of 5, and whether their
+/// bits agree.
+fn input_grad_paths(arch: &Architecture) {
+    println!("one image's input gradient    gemm+col2im us   direct us   same bits   block   plan");
+    for (i, s) in one_image_shapes(arch).iter().enumerate().skip(1) {
+        let s = *s;
+        let (dy, wt) = (data(s.y_len()), data(s.w_len()));
+        let Some(kc) = dgrad::gemm_block_len(&s) else {
+            println!("conv{}: no direct input gradient on this CPU", i + 1);
+            continue;
+        };
+        let (mut a, mut b) = (vec![0.0f32; s.x_len()], vec![0.0f32; s.x_len()]);
+        let mut cols = Vec::new();
+        let (mut tg, mut td) = (f64::MAX, f64::MAX);
+        for _ in 0..40 {
+            tg = tg.min(best_us(&mut || {
+                lanekeep_policy::kernels::input_grad_image_gemm(&dy, &wt, &s, &mut a, &mut cols);
+            }));
+            td = td.min(best_us(&mut || {
+                dgrad::input_grad_image(&dy, &wt, &s, kc, &mut b)
+            }));
+        }
+        let same = a.iter().zip(&b).all(|(a, b)| a.to_bits() == b.to_bits());
+        let plan = if dgrad::plan(&s).is_some() {
             "direct"
         } else {
             "gemm"

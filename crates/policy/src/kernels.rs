@@ -12,7 +12,7 @@
 use rayon::prelude::*;
 
 pub use crate::elu::{elu_backward, elu_backward_in_place, elu_in_place};
-use crate::{direct, wgrad};
+use crate::{dgrad, direct, wgrad};
 
 /// Shape of one convolution.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -348,6 +348,48 @@ pub fn weight_grad_image_gemm(
     );
 }
 
+/// One image's input gradient through gemm and col2im: `dcols[p x kdim] = dy[p x k] *
+/// w[k x kdim]`, then each row added into `dx` (overwritten) under the kernel window of
+/// its output position, positions in order; `cols` is scratch. [`crate::dgrad`] checks
+/// itself against this.
+pub fn input_grad_image_gemm(
+    dy_img: &[f32],
+    w: &[f32],
+    s: &ConvShape,
+    dx_img: &mut [f32],
+    cols: &mut Vec<f32>,
+) {
+    let (p, k, kdim) = (s.positions(), s.k, s.kdim());
+    assert_eq!(dy_img.len(), p * k);
+    assert_eq!(w.len(), k * kdim);
+    assert_eq!(dx_img.len(), s.h * s.w * s.c);
+    if cols.len() < p * kdim {
+        cols.resize(p * kdim, 0.0);
+    }
+    let cols = &mut cols[..p * kdim];
+    gemm(
+        (p, kdim, k),
+        cols,
+        (kdim, 1),
+        dy_img,
+        (k, 1),
+        w,
+        (kdim, 1),
+        false,
+    );
+    dx_img.fill(0.0);
+    let (ow, run) = (s.ow(), s.kw * s.c);
+    for (q, row) in cols.chunks_exact(kdim).enumerate() {
+        let (oy, ox) = (q / ow, q % ow);
+        for (ky, part) in row.chunks_exact(run).enumerate() {
+            let dst = ((oy * s.stride + ky) * s.w + ox * s.stride) * s.c;
+            for (d, v) in dx_img[dst..dst + run].iter_mut().zip(part) {
+                *d += v;
+            }
+        }
+    }
+}
+
 /// Gradients of a convolution given `dy` (the gradient of its pre-activation output):
 /// `(dx, dw, db)`; `dx` is empty when `need_dx` is false (the first layer: its input is
 /// the image, which needs no gradient).
@@ -431,8 +473,10 @@ pub fn conv_backward_into(
     } else {
         (0..n).map(|_| None).collect()
     };
-    // The weight gradient skips im2col where the direct kernel gives gemm's bits.
+    // The weight and input gradients skip im2col and col2im where the direct kernels
+    // give gemm's bits.
     let wgrad_kc = wgrad::plan(s);
+    let dgrad_kc = if need_dx { dgrad::plan(s) } else { None };
     x.par_chunks(img_in)
         .zip(dy.par_chunks(p * k))
         .zip(pdw.par_chunks_mut(dw_len))
@@ -454,35 +498,9 @@ pub fn conv_backward_into(
                     }
                 }
                 if let Some(dx_img) = dx_img {
-                    // dcols[p x kdim] = dy[p x k] * w[k x kdim], then scatter-add (col2im).
-                    if cols.len() < p * kdim {
-                        cols.resize(p * kdim, 0.0);
-                    }
-                    gemm(
-                        (p, kdim, k),
-                        cols,
-                        (kdim, 1),
-                        dy_img,
-                        (k, 1),
-                        w,
-                        (kdim, 1),
-                        false,
-                    );
-                    dx_img.fill(0.0);
-                    let (ow, run) = (s.ow(), s.kw * s.c);
-                    for oy in 0..s.oh() {
-                        for ox in 0..ow {
-                            let row = &cols[(oy * ow + ox) * kdim..][..kdim];
-                            for ky in 0..s.kh {
-                                let dst = ((oy * s.stride + ky) * s.w + ox * s.stride) * s.c;
-                                for (d, v) in dx_img[dst..dst + run]
-                                    .iter_mut()
-                                    .zip(&row[ky * run..(ky + 1) * run])
-                                {
-                                    *d += v;
-                                }
-                            }
-                        }
+                    match dgrad_kc {
+                        Some(kc) => dgrad::input_grad_image(dy_img, w, s, kc, dx_img),
+                        None => input_grad_image_gemm(dy_img, w, s, dx_img, cols),
                     }
                 }
             },

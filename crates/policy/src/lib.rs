@@ -12,6 +12,8 @@
 //!   scalar one.
 //! - [`wgrad`]: the convolutions' weight gradients without im2col (AVX2 and FMA), bit
 //!   for bit gemm's.
+//! - [`dgrad`]: the convolutions' input gradients without the `dcols` matrix (AVX2 and
+//!   FMA), bit for bit gemm's and col2im's.
 //! - `infer` (private): [`PilotNet::predict`] on the CPU, frame by frame in buffers kept
 //!   per thread, candle's forward pass to the bit.
 //! - [`adam`]: Adam in one pass per parameter, candle's AdamW arithmetic to the bit.
@@ -25,6 +27,7 @@
 
 pub mod adam;
 pub mod checkpoint;
+pub mod dgrad;
 pub mod direct;
 mod elu;
 pub mod error;
