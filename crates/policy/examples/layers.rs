@@ -3,8 +3,9 @@
 //! whole training step through candle and through the fused step (step.rs).
 //! `cargo run --release -p lanekeep-policy --example layers [threads]`; with
 //! `LAYERS_FUSED_ONLY=1` it times only the fused step (31 repeats), for `perf record`.
-//! Two more tables compare, for one image, each layer's forward product and weight
-//! gradient through im2col and gemm with the direct kernels (`direct.rs`, `wgrad.rs`).
+//! Three more tables compare, for one image, each layer's forward product, weight
+//! gradient and input gradient through im2col (or col2im) and gemm with the direct
+//! kernels (`direct.rs`, `wgrad.rs`, `dgrad.rs`).
 
 use std::time::Instant;
 

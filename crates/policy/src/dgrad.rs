@@ -30,8 +30,10 @@ static BLOCKS: BlockCache = BlockCache::new();
 
 /// The block length to compute shape `s`'s input gradient with on the direct kernel, or
 /// `None` where it stays on gemm and col2im: where [`gemm_block_len`] finds none.
-/// Measured on one image (`--example layers`, fourth table), it is the faster for each
-/// of PilotNet's layers that has an input gradient.
+/// Measured on one image (`--example layers`, fourth table; AVX2, best of 40 rounds,
+/// gemm and col2im against direct), it is the faster for each of PilotNet's layers
+/// that has an input gradient: conv2 378-384 against 345-357 us, conv3 123 against
+/// 116-119, conv4 41 against 37-38.
 pub fn plan(s: &ConvShape) -> Option<usize> {
     gemm_block_len(s)
 }
