@@ -62,16 +62,18 @@ static BLOCKS: BlockCache = BlockCache::new();
 
 /// The block length to run shape `s` with on the direct kernel, or `None` where it
 /// stays on im2col + gemm: where [`gemm_block_len`] finds none, and where the direct
-/// kernel does not pay. Its filters are a transposed copy, made once per batch (once
-/// per frame at inference), while what it saves (writing and packing the im2col
-/// matrix) grows with the output positions; so it takes the layers with at least
-/// [`MIN_POSITIONS_PER_FILTER`] positions per filter. Measured on one image (AVX2, 2
-/// cores, best of 40 rounds, gemm path against direct, plus the transposition):
-/// PilotNet's conv1 (3,038 positions, 24 filters) 215 against 138 us + 1.5; conv2
-/// (658, 36) 462 against 400 + 7; conv3 (110, 48) 126-129 against 129-136 + 25;
-/// conv4 (60, 64) 46 against 37 + 15. Either way the bits are the same.
+/// kernel does not pay. Its filters are a transposed copy, made once for the `s.n`
+/// images of a batch (once per frame at inference, frame by frame), while what it
+/// saves (writing and packing the im2col matrix) grows with the batch's output
+/// positions; so it takes the shapes with at least [`MIN_POSITIONS_PER_FILTER`]
+/// positions per filter over the batch. Measured on one image (AVX2, 2 cores, best of
+/// 40 rounds, gemm path against direct, plus the transposition): PilotNet's conv1
+/// (3,038 positions, 24 filters) 211-216 against 136-137 us + 0.6; conv2 (658, 36)
+/// 436-446 against 382-386 + 6; conv3 (110, 48) 120-122 against 110-113 + 11; conv4
+/// (60, 64) 44 against 36-38 + 7. So conv1 and conv2 take it at every batch size, conv3
+/// from 4 images and conv4 from 9 (a training batch). Either way the bits are the same.
 pub fn plan(s: &ConvShape) -> Option<usize> {
-    if s.positions() < MIN_POSITIONS_PER_FILTER * s.k {
+    if s.n * s.positions() < MIN_POSITIONS_PER_FILTER * s.k {
         return None;
     }
     gemm_block_len(s)
@@ -237,10 +239,14 @@ mod x86 {
     use crate::kernels::ConvShape;
 
     /// [`super::conv_forward_image`] after its checks, `y` holding the bias: blocks of
-    /// up to three vectors of filters; for each block, tiles of consecutive output
-    /// positions (running on across output rows) as wide as the registers allow. The
-    /// 16 vector registers hold the accumulators (positions x vectors), the block's
-    /// filter vectors and one broadcast input value.
+    /// two vectors of filters (three when that is all of them, one for an odd last
+    /// one); for each block, tiles of consecutive output positions (running on across
+    /// output rows) as wide as the registers allow. The 16 vector registers hold the
+    /// accumulators (positions x vectors: 3 x 3, 6 x 2 or 12 x 1), the block's filter
+    /// vectors and one broadcast input value. Per image, best of 40 rounds: blocks of
+    /// three vectors then two took conv2 (5 vectors) 397 us, conv3 (6) 137 and conv4
+    /// (8) 44; blocks of two, 382-386, 110-113 and 36-38; conv1 (3) 136 either way, and
+    /// 157 in a block of two and one.
     ///
     /// # Safety
     /// AVX2 and FMA are available; `x` and `y` have the lengths of `s`'s image and one
@@ -268,11 +274,15 @@ mod x86 {
         }
         let mut f = 0;
         while f < kp {
-            let nv = ((kp - f) / LANES).min(3);
+            let nv = if kp == 3 * LANES {
+                3
+            } else {
+                ((kp - f) / LANES).min(2)
+            };
             match nv {
                 3 => tiles!(f, 3, 3; 1 2 3),
-                2 => tiles!(f, 2, 5; 1 2 3 4 5),
-                _ => tiles!(f, 1, 8; 1 2 3 4 5 6 7 8),
+                2 => tiles!(f, 2, 6; 1 2 3 4 5 6),
+                _ => tiles!(f, 1, 12; 1 2 3 4 5 6 7 8 9 10 11 12),
             }
             f += nv * LANES;
         }
@@ -503,15 +513,21 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn the_plan_takes_the_layers_with_many_positions_per_filter() {
+    fn the_plan_takes_the_shapes_with_many_positions_per_filter_over_the_batch() {
         let [c1, c2, c3, c4, ..] = shapes()[..] else {
             unreachable!()
         };
         let has = cpu_has_avx2_fma();
+        let batch = |s: ConvShape, n| ConvShape { n, ..s };
         assert_eq!(plan(&c1).is_some(), has);
         assert_eq!(plan(&c2).is_some(), has);
+        // conv3 and conv4 one frame at a time stay on gemm, a training batch does not.
         assert_eq!(plan(&c3), None);
         assert_eq!(plan(&c4), None);
+        assert_eq!(plan(&batch(c3, 3)), None);
+        assert_eq!(plan(&batch(c3, 4)).is_some(), has);
+        assert_eq!(plan(&batch(c4, 8)), None);
+        assert_eq!(plan(&batch(c4, 50)).is_some(), has);
         // gemm's own kernels for small products: never direct.
         assert!(!eligible(&shape(3, 10, 3, 8, 3, 3, 1)));
         assert!(!eligible(&shape(5, 5, 2, 16, 5, 5, 1)));

@@ -92,11 +92,13 @@ pub(crate) fn predict_cpu(net: &PilotNet, frames: &[u8]) -> Result<Vec<f32>> {
         shapes.push(s);
     }
     let features = h * w * c;
-    // Once per call: the direct kernel's filters are a transposed copy.
+    // Once per call: the direct kernel's filters are a transposed copy, shared by the
+    // call's frames (which the plan weighs).
+    let count = frames.len() / FRAME_BYTES;
     let filters: Vec<ForwardFilters<'_>> = shapes
         .iter()
         .enumerate()
-        .map(|(l, s)| ForwardFilters::new(p[2 * l], s))
+        .map(|(l, s)| ForwardFilters::new(p[2 * l], &ConvShape { n: count, ..*s }))
         .collect();
     let frame = |img: &[u8]| -> f32 {
         SCRATCH.with(|cell| {
