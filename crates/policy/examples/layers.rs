@@ -5,7 +5,8 @@
 //! `LAYERS_FUSED_ONLY=1` it times only the fused step (31 repeats), for `perf record`.
 //! Three more tables compare, for one image, each layer's forward product, weight
 //! gradient and input gradient through im2col (or col2im) and gemm with the direct
-//! kernels (`direct.rs`, `wgrad.rs`, `dgrad.rs`).
+//! kernels (`direct.rs`, `wgrad.rs`, `dgrad.rs`), and one times the ELU of conv1's
+//! outputs.
 
 use std::time::Instant;
 
@@ -109,6 +110,7 @@ fn main() {
         forward_paths(&arch);
         weight_grad_paths(&arch);
         input_grad_paths(&arch);
+        elu_time(&arch);
         let dev = Device::Cpu;
         let net = PilotNet::new(arch, 1, &dev).expect("net");
         let frames: Vec<u8> = (0..n * FRAME_BYTES).map(|i| (i % 251) as u8).collect();
@@ -270,6 +272,24 @@ fn input_grad_paths(arch: &Architecture) {
         );
     }
     println!();
+}
+
+/// The ELU of conv1's outputs for one image, best of 200 runs of 5.
+fn elu_time(arch: &Architecture) {
+    let s = one_image_shapes(arch)[0];
+    let base: Vec<f32> = data(s.y_len()).iter().map(|v| 3.0 * v).collect();
+    let mut v = base.clone();
+    let mut best = f64::MAX;
+    for _ in 0..200 {
+        v.copy_from_slice(&base);
+        best = best.min(best_us(&mut || {
+            lanekeep_policy::kernels::elu_in_place(&mut v)
+        }));
+    }
+    println!(
+        "the ELU of conv1's {} outputs, one image: {best:.1} us\n",
+        s.y_len()
+    );
 }
 
 /// PilotNet's convolutions at batch 1, layer by layer.

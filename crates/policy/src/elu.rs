@@ -7,7 +7,9 @@
 //! Neither loop fuses a multiply and an add: Rust never contracts them. The baseline
 //! build (x86-64 v1) runs the scalar loop four lanes wide, and its polynomial's
 //! latency, not its arithmetic, set its speed: 141 us for conv1's 72,912 outputs,
-//! against 72 us for the AVX2 loop (best of 40 rounds, one image, in one window).
+//! against 72 us for the AVX2 loop (best of 40 rounds, one image, in one window), and
+//! 48 us once LLVM no longer stored it through a masked store (best of 200, another
+//! window, 66 us before).
 
 use rayon::prelude::*;
 
@@ -103,7 +105,10 @@ fn elu_grad(y: f32, g: f32) -> f32 {
 }
 
 #[cfg(target_arch = "x86_64")]
-#[expect(unsafe_code, reason = "AVX2 intrinsics over a slice")]
+#[expect(
+    unsafe_code,
+    reason = "AVX2 intrinsics over a slice, and an empty asm that hides a value from LLVM"
+)]
 mod x86 {
     use std::arch::x86_64::{
         __m256, _CMP_GT_OQ, _mm256_add_epi32, _mm256_add_ps, _mm256_blendv_ps, _mm256_castps_si256,
@@ -121,7 +126,9 @@ mod x86 {
     /// [`super::elu_in_place`] eight lanes at a time, [`UNROLL`] vectors per step, the
     /// tail by the scalar function. The result is stored whole (a blend, then a plain
     /// store): LLVM's own AVX2 build of the loop stored it through `vmaskmovps`,
-    /// which is microcoded on AMD.
+    /// which is microcoded on AMD, and so did this loop until each loaded vector went
+    /// through an empty asm (LLVM had seen that the blend's positive lanes are the
+    /// values already in memory).
     #[target_feature(enable = "avx2")]
     pub(super) fn elu_in_place(v: &mut [f32]) {
         let mut chunks = v.chunks_exact_mut(8 * UNROLL);
@@ -132,7 +139,16 @@ mod x86 {
             unsafe {
                 let mut x = [_mm256_setzero_ps(); UNROLL];
                 for (u, x) in x.iter_mut().enumerate() {
-                    *x = _mm256_loadu_ps(p.add(8 * u));
+                    let mut v = _mm256_loadu_ps(p.add(8 * u));
+                    // An empty asm: to LLVM the value is no longer the one in memory,
+                    // so it cannot turn the blend and store back into a masked store
+                    // of the negative lanes (vmaskmovps, microcoded on AMD).
+                    std::arch::asm!(
+                        "/* {0} */",
+                        inout(ymm_reg) v,
+                        options(pure, nomem, nostack, preserves_flags)
+                    );
+                    *x = v;
                 }
                 let y = x.map(|x| elu8(x));
                 for (u, y) in y.iter().enumerate() {
