@@ -213,14 +213,11 @@ pub fn conv_forward_image(
     assert_eq!(filters.kp, s.k.next_multiple_of(LANES));
     assert_eq!(b.len(), s.k);
     assert_eq!(y_img.len(), s.positions() * s.k);
-    for row in y_img.chunks_exact_mut(s.k) {
-        row.copy_from_slice(b);
-    }
     #[cfg(target_arch = "x86_64")]
     // SAFETY: `eligible` checked that this CPU has AVX2 and FMA, and the asserts above
     // give every buffer the length of its shape, which is all `image` reads or writes.
     unsafe {
-        x86::image(x_img, filters, s, y_img);
+        x86::image(x_img, filters, b, s, y_img);
     }
 }
 
@@ -238,7 +235,7 @@ mod x86 {
     use super::{Filters, LANES};
     use crate::kernels::ConvShape;
 
-    /// [`super::conv_forward_image`] after its checks, `y` holding the bias: blocks of
+    /// [`super::conv_forward_image`] after its checks: blocks of
     /// two vectors of filters (three when that is all of them, one for an odd last
     /// one); for each block, tiles of consecutive output positions (running on across
     /// output rows) as wide as the registers allow. The 16 vector registers hold the
@@ -252,7 +249,13 @@ mod x86 {
     /// AVX2 and FMA are available; `x` and `y` have the lengths of `s`'s image and one
     /// image's output, `filters` was made for `s`.
     #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn image(x: &[f32], filters: &Filters, s: &ConvShape, y: &mut [f32]) {
+    pub(super) unsafe fn image(
+        x: &[f32],
+        filters: &Filters,
+        b: &[f32],
+        s: &ConvShape,
+        y: &mut [f32],
+    ) {
         let (positions, kp) = (s.positions(), filters.kp);
         // Tiles of up to `$wide` positions with `$nv` vectors of filters.
         macro_rules! tiles {
@@ -264,7 +267,7 @@ mod x86 {
                     // `f + 8 nv <= kp` keep every index inside them.
                     unsafe {
                         match p {
-                            $($p => tile::<$p, $nv>(x, filters, s, (pos, $f), y),)+
+                            $($p => tile::<$p, $nv>(x, filters, b, s, (pos, $f), y),)+
                             _ => unreachable!("tiles are 1 to {} wide", $wide),
                         }
                     }
@@ -291,8 +294,9 @@ mod x86 {
     /// Output positions `pos..pos + P`, filters `f..f + 8 NV` (of the padded `kp`):
     /// for each output, block by block, one FMA chain over the block's im2col values
     /// in order (kernel row, then column, then channel), from zero, then added to the
-    /// output: gemm's operations, in gemm's order. Padding filters are computed and
-    /// not stored.
+    /// bias (the first block) or to the output (the later ones): gemm's operations, in
+    /// gemm's order, where the output starts as the bias. Padding filters are computed
+    /// and not stored.
     ///
     /// # Safety
     /// As [`image`], and the tile inside the output: `pos + P <= positions`,
@@ -302,6 +306,7 @@ mod x86 {
     unsafe fn tile<const P: usize, const NV: usize>(
         x: &[f32],
         filters: &Filters,
+        b: &[f32],
         s: &ConvShape,
         (pos, f): (usize, usize),
         y: &mut [f32],
@@ -341,25 +346,30 @@ mod x86 {
                 }
                 kk += rows * len;
             }
-            // The block's sums added to the outputs, the real filters only.
+            // The block's sums added to the bias or the outputs, the real filters only.
             for (p, acc) in acc.iter().enumerate() {
                 let base = (pos + p) * k + f;
                 for (v, a) in acc.iter().enumerate() {
                     let lo = f + v * LANES;
                     if lo + LANES <= k {
-                        // SAFETY: filters `lo..lo + 8 <= k` of an output position
-                        // inside the image's output.
+                        // SAFETY: filters `lo..lo + 8 <= k` of the bias and of an output
+                        // position inside the image's output.
                         unsafe {
                             let out = y.as_mut_ptr().add(base + v * LANES);
-                            _mm256_storeu_ps(out, _mm256_add_ps(_mm256_loadu_ps(out), *a));
+                            let to = if k0 == 0 {
+                                b.as_ptr().add(lo)
+                            } else {
+                                out.cast_const()
+                            };
+                            _mm256_storeu_ps(out, _mm256_add_ps(_mm256_loadu_ps(to), *a));
                         }
                     } else if lo < k {
                         let mut lanes = [0.0f32; LANES];
                         // SAFETY: a local array of eight values.
                         unsafe { _mm256_storeu_ps(lanes.as_mut_ptr(), *a) };
                         let out = &mut y[base + v * LANES..base + k - f];
-                        for (o, l) in out.iter_mut().zip(lanes) {
-                            *o += l;
+                        for ((o, l), bias) in out.iter_mut().zip(lanes).zip(&b[lo..]) {
+                            *o = if k0 == 0 { bias + l } else { *o + l };
                         }
                     }
                 }
