@@ -102,7 +102,7 @@ pub fn weight_grad_image(x_img: &[f32], dy_img: &[f32], s: &ConvShape, kc: usize
 )]
 mod x86 {
     use std::arch::x86_64::{
-        __m256, __m256i, _mm256_broadcast_ss, _mm256_fmadd_ps, _mm256_maskload_ps,
+        __m256, __m256i, _mm256_broadcast_ss, _mm256_fmadd_ps, _mm256_loadu_ps, _mm256_maskload_ps,
         _mm256_setr_epi32, _mm256_setzero_ps, _mm256_storeu_ps,
     };
 
@@ -199,7 +199,11 @@ mod x86 {
                     let xs: [*const f32; P] =
                         std::array::from_fn(|p| x.as_ptr().add(origin + offset[p]));
                     let dyp = dy.as_ptr().add(q * k + f);
-                    chain::<P, NV>(xs, dyp, (step, k), &masks, len, &mut acc);
+                    if f + NV * LANES <= k {
+                        chain::<P, NV, false>(xs, dyp, (step, k), &masks, len, &mut acc);
+                    } else {
+                        chain::<P, NV, true>(xs, dyp, (step, k), &masks, len, &mut acc);
+                    }
                 }
                 q += len;
             }
@@ -231,7 +235,7 @@ mod x86 {
     /// is on.
     #[target_feature(enable = "avx2,fma")]
     #[inline(never)]
-    unsafe fn chain<const P: usize, const NV: usize>(
+    unsafe fn chain<const P: usize, const NV: usize, const MASKED: bool>(
         xs: [*const f32; P],
         dyp: *const f32,
         (step, k): (usize, usize),
@@ -246,7 +250,11 @@ mod x86 {
                 let g = dyp.add(t * k);
                 let mut gv = [_mm256_setzero_ps(); NV];
                 for (v, gv) in gv.iter_mut().enumerate() {
-                    *gv = _mm256_maskload_ps(g.add(v * LANES), masks[v]);
+                    *gv = if MASKED {
+                        _mm256_maskload_ps(g.add(v * LANES), masks[v])
+                    } else {
+                        _mm256_loadu_ps(g.add(v * LANES))
+                    };
                 }
                 for (a, x) in a.iter_mut().zip(&xs) {
                     let xv: __m256 = _mm256_broadcast_ss(&*x.add(t * step));
