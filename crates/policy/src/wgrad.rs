@@ -227,12 +227,13 @@ mod x86 {
 
     /// `len` positions of the FMA chains of one tile: at position `t`, the input value
     /// at `xs[p] + t step` times the filters' gradients at `dyp + t k + 8 v` (lanes
-    /// `masks[v]`), added to `acc[p][v]`. Its own function, with the accumulators in
-    /// locals, so that LLVM keeps them in registers.
+    /// `masks[v]` when `MASKED`: masked loads are slow on AMD, so whole vectors of
+    /// filters go without), added to `acc[p][v]`. Its own function, with the
+    /// accumulators in locals, so that LLVM keeps them in registers.
     ///
     /// # Safety
     /// AVX2 and FMA are available; every value named above is readable where its lane
-    /// is on.
+    /// is on (every lane unless `MASKED`).
     #[target_feature(enable = "avx2,fma")]
     #[inline(never)]
     unsafe fn chain<const P: usize, const NV: usize, const MASKED: bool>(
