@@ -19,8 +19,8 @@
 //! - [`adam`]: Adam in one pass per parameter, candle's AdamW arithmetic to the bit.
 //! - [`step`]: the CPU training step (forward, loss, backward, L2, EWC, Adam) in buffers
 //!   kept across steps; candle's autograd is its reference and trains on other devices.
-//! - [`train`](mod@train): Adam (lr 1e-4), batch 50, MSE, L2 1e-4, dropout keep 0.8, seeded split,
-//!   shuffling and masks, validation MSE per epoch.
+//! - [`train`](mod@train): Adam (lr 1e-4), batch 50, MSE, L2 1e-4, dropout keep 0.8,
+//!   seeded split, shuffling and masks, validation MSE per epoch.
 //! - [`ewc`]: EWC with per-task anchors and online EWC; output and empirical Fishers.
 //! - [`rehearsal`]: reservoir (Vitter's algorithm R) and FIFO buffers.
 //! - [`checkpoint`]: safetensors weights plus JSON metadata, EWC anchors included.
