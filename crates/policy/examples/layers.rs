@@ -202,34 +202,20 @@ fn forward_paths(arch: &Architecture) {
 fn weight_grad_paths(arch: &Architecture) {
     println!("one image's weight gradient   im2col+gemm us   direct us   same bits   block   plan");
     for (i, s) in one_image_shapes(arch).iter().enumerate() {
-        let s = *s;
         let (x, dy) = (data(s.x_len()), data(s.y_len()));
-        let Some(kc) = wgrad::gemm_block_len(&s) else {
+        let Some(kc) = wgrad::gemm_block_len(s) else {
             println!("conv{}: no direct weight gradient on this CPU", i + 1);
             continue;
         };
-        let (mut a, mut b) = (vec![0.0f32; s.w_len()], vec![0.0f32; s.w_len()]);
         let mut cols = Vec::new();
-        let (mut tg, mut td) = (f64::MAX, f64::MAX);
-        for _ in 0..40 {
-            tg = tg.min(best_us(&mut || {
-                lanekeep_policy::kernels::weight_grad_image_gemm(&x, &dy, &s, &mut a, &mut cols);
-            }));
-            td = td.min(best_us(&mut || {
-                wgrad::weight_grad_image(&x, &dy, &s, kc, &mut b)
-            }));
-        }
-        let same = a.iter().zip(&b).all(|(a, b)| a.to_bits() == b.to_bits());
-        let plan = if wgrad::plan(&s).is_some() {
-            "direct"
-        } else {
-            "gemm"
-        };
-        println!(
-            "conv{} ({:>4} positions, {:>2} filters) {tg:14.1} {td:11.1} {same:>11} {kc:7}   {plan}",
-            i + 1,
-            s.positions(),
-            s.k
+        path_row(
+            i,
+            s,
+            (s.w_len(), kc, wgrad::plan(s).is_some()),
+            &mut |dw| {
+                lanekeep_policy::kernels::weight_grad_image_gemm(&x, &dy, s, dw, &mut cols);
+            },
+            &mut |dw| wgrad::weight_grad_image(&x, &dy, s, kc, dw),
         );
     }
     println!();
@@ -241,37 +227,49 @@ fn weight_grad_paths(arch: &Architecture) {
 fn input_grad_paths(arch: &Architecture) {
     println!("one image's input gradient    gemm+col2im us   direct us   same bits   block   plan");
     for (i, s) in one_image_shapes(arch).iter().enumerate().skip(1) {
-        let s = *s;
         let (dy, wt) = (data(s.y_len()), data(s.w_len()));
-        let Some(kc) = dgrad::gemm_block_len(&s) else {
+        let Some(kc) = dgrad::gemm_block_len(s) else {
             println!("conv{}: no direct input gradient on this CPU", i + 1);
             continue;
         };
-        let (mut a, mut b) = (vec![0.0f32; s.x_len()], vec![0.0f32; s.x_len()]);
-        let mut cols = Vec::new();
-        let (mut tg, mut td) = (f64::MAX, f64::MAX);
-        for _ in 0..40 {
-            tg = tg.min(best_us(&mut || {
-                lanekeep_policy::kernels::input_grad_image_gemm(&dy, &wt, &s, &mut a, &mut cols);
-            }));
-            td = td.min(best_us(&mut || {
-                dgrad::input_grad_image(&dy, &wt, &s, kc, &mut b)
-            }));
-        }
-        let same = a.iter().zip(&b).all(|(a, b)| a.to_bits() == b.to_bits());
-        let plan = if dgrad::plan(&s).is_some() {
-            "direct"
-        } else {
-            "gemm"
-        };
-        println!(
-            "conv{} ({:>4} positions, {:>2} filters) {tg:14.1} {td:11.1} {same:>11} {kc:7}   {plan}",
-            i + 1,
-            s.positions(),
-            s.k
+        let (mut cols, mut rows) = (Vec::new(), Vec::new());
+        path_row(
+            i,
+            s,
+            (s.x_len(), kc, dgrad::plan(s).is_some()),
+            &mut |dx| {
+                lanekeep_policy::kernels::input_grad_image_gemm(&dy, &wt, s, dx, &mut cols);
+            },
+            &mut |dx| dgrad::input_grad_image(&dy, &wt, s, kc, dx, &mut rows),
         );
     }
     println!();
+}
+
+/// One row of a gradient table for layer `i`: `gemm` and `direct`, each writing an
+/// output of `len` values, best of 40 interleaved rounds of 5; whether their bits
+/// agree, the block length `kc`, and which path the plan takes.
+fn path_row(
+    i: usize,
+    s: &ConvShape,
+    (len, kc, direct_plan): (usize, usize, bool),
+    gemm: &mut dyn FnMut(&mut [f32]),
+    direct: &mut dyn FnMut(&mut [f32]),
+) {
+    let (mut a, mut b) = (vec![0.0f32; len], vec![0.0f32; len]);
+    let (mut tg, mut td) = (f64::MAX, f64::MAX);
+    for _ in 0..40 {
+        tg = tg.min(best_us(&mut || gemm(&mut a)));
+        td = td.min(best_us(&mut || direct(&mut b)));
+    }
+    let same = a.iter().zip(&b).all(|(a, b)| a.to_bits() == b.to_bits());
+    let plan = if direct_plan { "direct" } else { "gemm" };
+    println!(
+        "conv{} ({:>4} positions, {:>2} filters) {tg:14.1} {td:11.1} {same:>11} {kc:7}   {plan}",
+        i + 1,
+        s.positions(),
+        s.k
+    );
 }
 
 /// The ELU of conv1's outputs for one image, best of 200 runs of 5.

@@ -14,7 +14,7 @@
 //! finds the block length per shape (one image both ways, the first time a shape
 //! comes); [`plan`] takes the kernel for the layers where it is the faster.
 
-use crate::direct::{BlockCache, cpu_has_avx2_fma};
+use crate::direct::{BlockCache, cpu_has_avx2_fma, same_bits};
 use crate::kernels::{ConvShape, input_grad_image_gemm};
 
 /// Lanes of one AVX2 vector: a `dcols` row is computed eight values at a time.
@@ -64,12 +64,8 @@ fn probe(s: &ConvShape) -> Option<usize> {
     input_grad_image_gemm(&dy, &w, s, &mut want, &mut Vec::new());
     let mut got = vec![0.0f32; s.x_len()];
     for kc in crate::direct::block_candidates(s.k) {
-        input_grad_image(&dy, &w, s, kc, &mut got);
-        if got
-            .iter()
-            .zip(&want)
-            .all(|(g, w)| g.to_bits() == w.to_bits())
-        {
+        input_grad_image(&dy, &w, s, kc, &mut got, &mut Vec::new());
+        if same_bits(&got, &want) {
             return Some(kc);
         }
     }
@@ -77,13 +73,21 @@ fn probe(s: &ConvShape) -> Option<usize> {
 }
 
 /// One image's input gradient, `dx = col2im(dy w)` (`dx` overwritten), each `dcols`
-/// value reduced over the filters in blocks of `kc`. Only for [`eligible`] shapes
-/// (panics otherwise).
+/// value reduced over the filters in blocks of `kc`, with `rows` as scratch (grown as
+/// needed, kept by the caller so that it is not allocated per image; every value read
+/// is written first). Only for [`eligible`] shapes (panics otherwise).
 #[expect(
     unsafe_code,
     reason = "the call into the AVX2 kernel, after its checks"
 )]
-pub fn input_grad_image(dy_img: &[f32], w: &[f32], s: &ConvShape, kc: usize, dx_img: &mut [f32]) {
+pub fn input_grad_image(
+    dy_img: &[f32],
+    w: &[f32],
+    s: &ConvShape,
+    kc: usize,
+    dx_img: &mut [f32],
+    rows: &mut Vec<f32>,
+) {
     assert!(
         eligible(s),
         "direct input gradient: unsupported shape {s:?}"
@@ -93,13 +97,15 @@ pub fn input_grad_image(dy_img: &[f32], w: &[f32], s: &ConvShape, kc: usize, dx_
     assert_eq!(w.len(), s.w_len());
     assert_eq!(dx_img.len(), s.h * s.w * s.c);
     dx_img.fill(0.0);
-    let mut rows = vec![0.0f32; TILE * s.kdim()];
+    if rows.len() < TILE * s.kdim() {
+        rows.resize(TILE * s.kdim(), 0.0);
+    }
     #[cfg(target_arch = "x86_64")]
     // SAFETY: `eligible` checked that this CPU has AVX2 and FMA, and the asserts above
     // give every buffer the length of its shape, which is all `image` reads or writes;
-    // `rows` holds `TILE` rows of `kdim`.
+    // `rows` holds at least `TILE` rows of `kdim`.
     unsafe {
-        x86::image(dy_img, w, s, kc, &mut rows, dx_img);
+        x86::image(dy_img, w, s, kc, rows, dx_img);
     }
 }
 
@@ -125,7 +131,8 @@ mod x86 {
     ///
     /// # Safety
     /// AVX2 and FMA are available; `dy`, `w` and `dx` have the lengths of one image's
-    /// output, the weights and one image of `s`; `rows` holds `TILE * kdim` values.
+    /// output, the weights and one image of `s`; `rows` holds at least `TILE * kdim`
+    /// values.
     #[target_feature(enable = "avx2,fma")]
     pub(super) unsafe fn image(
         dy: &[f32],
@@ -323,23 +330,21 @@ mod x86 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::direct::tests::shape;
+    use crate::direct::tests::{assert_same_bits, pilotnet_shapes, shape};
 
     /// PilotNet's four layers and shapes with rows that are not whole vectors, filters
     /// from 3 up, strides 1-3, a last tile cut short.
     fn shapes() -> Vec<ConvShape> {
-        vec![
-            shape(66, 200, 3, 24, 5, 5, 2),
-            shape(31, 98, 24, 36, 5, 5, 2),
-            shape(14, 47, 36, 48, 5, 5, 2),
-            shape(5, 22, 48, 64, 3, 3, 1),
+        let mut out = pilotnet_shapes();
+        out.extend([
             shape(9, 40, 1, 4, 1, 3, 1),
             shape(11, 13, 3, 12, 3, 3, 2),
             shape(20, 23, 8, 8, 2, 3, 3),
             shape(40, 60, 2, 20, 3, 3, 1),
             shape(9, 31, 5, 3, 4, 5, 1),
             shape(8, 7, 7, 40, 2, 2, 2),
-        ]
+        ]);
+        out
     }
 
     #[test]
@@ -357,14 +362,8 @@ mod tests {
             let mut want = vec![0.0; s.x_len()];
             input_grad_image_gemm(&dy, &w, s, &mut want, &mut Vec::new());
             let mut got = vec![f32::NAN; s.x_len()];
-            input_grad_image(&dy, &w, s, kc, &mut got);
-            for (j, (g, w)) in got.iter().zip(&want).enumerate() {
-                assert_eq!(
-                    g.to_bits(),
-                    w.to_bits(),
-                    "{s:?} (block {kc}), dx[{j}]: {g} against {w}"
-                );
-            }
+            input_grad_image(&dy, &w, s, kc, &mut got, &mut Vec::new());
+            assert_same_bits(&got, &want, &format!("input gradient {s:?} (block {kc})"));
         }
     }
 
@@ -381,7 +380,7 @@ mod tests {
         let w = crate::direct::probe_values(s.w_len(), 22);
         let run = |kc| {
             let mut dx = vec![0.0; s.x_len()];
-            input_grad_image(&dy, &w, &s, kc, &mut dx);
+            input_grad_image(&dy, &w, &s, kc, &mut dx, &mut Vec::new());
             dx
         };
         let (a, o) = (run(64), run(32));

@@ -139,15 +139,16 @@ fn probe(s: &ConvShape) -> Option<usize> {
     for kc in block_candidates(s.kdim()) {
         let filters = Filters::new(&w, s, kc);
         conv_forward_image(&x, &filters, &b, s, &mut got);
-        if got
-            .iter()
-            .zip(&want)
-            .all(|(g, w)| g.to_bits() == w.to_bits())
-        {
+        if same_bits(&got, &want) {
             return Some(kc);
         }
     }
     None
+}
+
+/// Whether two outputs are the same bit for bit (what a probe asks of a kernel).
+pub(crate) fn same_bits(a: &[f32], b: &[f32]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(a, b)| a.to_bits() == b.to_bits())
 }
 
 /// Made-up values for a probe: full mantissas of both signs in [-0.5, 0.5), so that
@@ -445,16 +446,36 @@ pub(crate) mod tests {
         }
     }
 
-    /// PilotNet's four layers and shapes that reach every branch: filters that are
-    /// not whole vectors (4, 12, 36), one, two and several blocks of vectors, rows of
-    /// 3 to 1,200 values (one to three gemm blocks of either kind, partial kernel rows
-    /// at block edges), strides 1 to 3, tiles cut short at the end of the image.
-    fn shapes() -> Vec<ConvShape> {
+    /// PilotNet's four convolutions, one image each (every kernel's tests start here).
+    pub(crate) fn pilotnet_shapes() -> Vec<ConvShape> {
         vec![
             shape(66, 200, 3, 24, 5, 5, 2),
             shape(31, 98, 24, 36, 5, 5, 2),
             shape(14, 47, 36, 48, 5, 5, 2),
             shape(5, 22, 48, 64, 3, 3, 1),
+        ]
+    }
+
+    /// That a kernel's output `got` is `want` bit for bit, naming the first value that
+    /// is not (`what` says which kernel, shape and block).
+    pub(crate) fn assert_same_bits(got: &[f32], want: &[f32], what: &str) {
+        assert_eq!(got.len(), want.len(), "{what}: lengths");
+        for (j, (g, w)) in got.iter().zip(want).enumerate() {
+            assert_eq!(
+                g.to_bits(),
+                w.to_bits(),
+                "{what}, value {j}: {g} against {w}"
+            );
+        }
+    }
+
+    /// PilotNet's four layers and shapes that reach every branch: filters that are
+    /// not whole vectors (4, 12, 36), one, two and several blocks of vectors, rows of
+    /// 3 to 1,200 values (one to three gemm blocks of either kind, partial kernel rows
+    /// at block edges), strides 1 to 3, tiles cut short at the end of the image.
+    fn shapes() -> Vec<ConvShape> {
+        let mut out = pilotnet_shapes();
+        out.extend([
             shape(9, 40, 1, 4, 1, 3, 1),
             shape(11, 13, 3, 12, 3, 3, 2),
             shape(20, 23, 8, 8, 2, 3, 3),
@@ -463,7 +484,8 @@ pub(crate) mod tests {
             shape(7, 19, 56, 72, 4, 5, 1),
             // At most 64 x 64 outputs and a row past 512: gemm's fixed blocks of 512.
             shape(8, 12, 40, 16, 5, 5, 1),
-        ]
+        ]);
+        out
     }
 
     #[test]
@@ -487,13 +509,7 @@ pub(crate) mod tests {
             conv_product_image_gemm(&x, &w, &b, s, &mut want, &mut Vec::new());
             let mut got = vec![f32::NAN; s.y_len()];
             conv_forward_image(&x, &Filters::new(&w, s, kc), &b, s, &mut got);
-            for (j, (g, w)) in got.iter().zip(&want).enumerate() {
-                assert_eq!(
-                    g.to_bits(),
-                    w.to_bits(),
-                    "{s:?} (block {kc}), output {j}: {g} against {w}"
-                );
-            }
+            assert_same_bits(&got, &want, &format!("forward {s:?} (block {kc})"));
         }
     }
 

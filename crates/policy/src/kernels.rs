@@ -483,8 +483,9 @@ pub fn conv_backward_into(
         .zip(pdb.par_chunks_mut(k))
         .zip(dx_parts.into_par_iter())
         .for_each_init(
-            // im2col scratch, grown by the first image that needs it (the direct weight
-            // gradient does not).
+            // Scratch, grown by the first image that needs it: im2col's matrix for the
+            // gemm paths, the direct input gradient's rows (the direct weight gradient
+            // needs none).
             Vec::new,
             |cols, ((((x_img, dy_img), dw), db), dx_img)| {
                 match wgrad_kc {
@@ -499,7 +500,7 @@ pub fn conv_backward_into(
                 }
                 if let Some(dx_img) = dx_img {
                     match dgrad_kc {
-                        Some(kc) => dgrad::input_grad_image(dy_img, w, s, kc, dx_img),
+                        Some(kc) => dgrad::input_grad_image(dy_img, w, s, kc, dx_img, cols),
                         None => input_grad_image_gemm(dy_img, w, s, dx_img, cols),
                     }
                 }

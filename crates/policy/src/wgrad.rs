@@ -10,7 +10,7 @@
 //! one image both ways, the first time a shape comes. [`plan`] takes it for the layers
 //! where it is the faster: short im2col rows (conv1).
 
-use crate::direct::{BlockCache, cpu_has_avx2_fma};
+use crate::direct::{BlockCache, cpu_has_avx2_fma, same_bits};
 use crate::kernels::{ConvShape, weight_grad_image_gemm};
 
 /// Lanes of one AVX2 vector: filters are computed eight at a time.
@@ -60,11 +60,7 @@ fn probe(s: &ConvShape) -> Option<usize> {
     let mut got = vec![0.0f32; s.w_len()];
     for kc in crate::direct::block_candidates(s.positions()) {
         weight_grad_image(&x, &dy, s, kc, &mut got);
-        if got
-            .iter()
-            .zip(&want)
-            .all(|(g, w)| g.to_bits() == w.to_bits())
-        {
+        if same_bits(&got, &want) {
             return Some(kc);
         }
     }
@@ -272,22 +268,20 @@ mod x86 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::direct::tests::shape;
+    use crate::direct::tests::{assert_same_bits, pilotnet_shapes, shape};
 
     /// PilotNet's four layers and shapes with filters that are not whole vectors,
     /// reductions of one to several gemm blocks, strides 1-3.
     fn shapes() -> Vec<ConvShape> {
-        vec![
-            shape(66, 200, 3, 24, 5, 5, 2),
-            shape(31, 98, 24, 36, 5, 5, 2),
-            shape(14, 47, 36, 48, 5, 5, 2),
-            shape(5, 22, 48, 64, 3, 3, 1),
+        let mut out = pilotnet_shapes();
+        out.extend([
             shape(9, 40, 1, 4, 1, 3, 1),
             shape(11, 13, 3, 12, 3, 3, 2),
             shape(20, 23, 8, 8, 2, 3, 3),
             shape(40, 60, 2, 20, 3, 3, 1),
             shape(3, 4, 5, 3, 2, 2, 1),
-        ]
+        ]);
+        out
     }
 
     #[test]
@@ -306,13 +300,7 @@ mod tests {
             weight_grad_image_gemm(&x, &dy, s, &mut want, &mut Vec::new());
             let mut got = vec![f32::NAN; s.w_len()];
             weight_grad_image(&x, &dy, s, kc, &mut got);
-            for (j, (g, w)) in got.iter().zip(&want).enumerate() {
-                assert_eq!(
-                    g.to_bits(),
-                    w.to_bits(),
-                    "{s:?} (block {kc}), dw[{j}]: {g} against {w}"
-                );
-            }
+            assert_same_bits(&got, &want, &format!("weight gradient {s:?} (block {kc})"));
         }
     }
 
