@@ -84,6 +84,55 @@ pub fn advance(p: CurvePoint, sigma: f64, u: f64) -> CurvePoint {
     }
 }
 
+/// Longest stretch of a clothoid integrated from one exact anchor when sampling it (see
+/// [`sample`]). Longer than any transition a road has (the repository's are 10-25 m), so
+/// those are sampled straight from their start.
+pub const ANCHOR_SPAN_M: f64 = 32.0;
+
+/// Samples an element starting at `start` (whose curvature is the element's start
+/// curvature) with curvature rate `sigma`: calls `emit(j, point)` for the points at arc
+/// length `j * h`, `j` in `0..n`, and returns the point at `length`.
+///
+/// Each point is advanced from an anchor at most [`ANCHOR_SPAN_M`] before it, so the
+/// quadrature work grows linearly with the element's length: advancing every sample of a
+/// 10 km clothoid from its start took 10 s, a 100 km one a quarter of an hour. The first
+/// anchor is `start` and each next one is advanced from the last, so an element no longer
+/// than the span (and every straight and arc, whose closed forms cost nothing) is sampled
+/// exactly as `advance(start, sigma, j * h)`; beyond it the anchors carry a rounding error
+/// of about one unit in the last place per anchor.
+pub fn sample(
+    start: CurvePoint,
+    sigma: f64,
+    length: f64,
+    n: usize,
+    h: f64,
+    mut emit: impl FnMut(usize, CurvePoint),
+) -> CurvePoint {
+    let span = if sigma == 0.0 {
+        usize::MAX
+    } else {
+        ((ANCHOR_SPAN_M / h).floor() as usize).max(1)
+    };
+    let (mut anchor, mut anchor_j) = (start, 0);
+    for j in 0..n {
+        if j - anchor_j == span {
+            anchor = advance(anchor, sigma, h * span as f64);
+            anchor_j = j;
+        }
+        let p = if j == anchor_j {
+            anchor
+        } else {
+            advance(anchor, sigma, h * (j - anchor_j) as f64)
+        };
+        emit(j, p);
+    }
+    if anchor_j == 0 {
+        advance(start, sigma, length)
+    } else {
+        advance(anchor, sigma, length - h * anchor_j as f64)
+    }
+}
+
 /// Wraps an angle to (-pi, pi].
 pub fn wrap_angle(a: f64) -> f64 {
     let two_pi = std::f64::consts::TAU;
@@ -142,6 +191,76 @@ mod tests {
         assert!((end.x - x).abs() < 1e-9, "{} vs {}", end.x, x);
         assert!((end.y - y).abs() < 1e-9, "{} vs {}", end.y, y);
         assert!((end.heading - s * s / (2.0 * a2)).abs() < 1e-12);
+    }
+
+    fn sampled(
+        start: CurvePoint,
+        sigma: f64,
+        length: f64,
+        h: f64,
+    ) -> (Vec<CurvePoint>, CurvePoint) {
+        let n = (length / h).round() as usize;
+        let mut points = Vec::new();
+        let end = sample(start, sigma, length, n, h, |j, p| {
+            assert_eq!(j, points.len());
+            points.push(p);
+        });
+        (points, end)
+    }
+
+    #[test]
+    fn sampling_within_one_anchor_span_is_advancing_from_the_start() {
+        let start = CurvePoint {
+            x: 3.0,
+            y: -1.0,
+            heading: 0.7,
+            curvature: -1.0 / 90.0,
+        };
+        // A clothoid exactly one span long, an arc and a straight far longer: the same bits
+        // as advancing each sample from the start.
+        for (sigma, length) in [(1e-4, ANCHOR_SPAN_M), (0.0, 500.0)] {
+            let (points, end) = sampled(start, sigma, length, 0.5);
+            for (j, p) in points.iter().enumerate() {
+                assert_eq!(*p, advance(start, sigma, 0.5 * j as f64), "sample {j}");
+            }
+            assert_eq!(end, advance(start, sigma, length));
+        }
+    }
+
+    #[test]
+    fn long_clothoids_are_sampled_from_chained_anchors_to_rounding() {
+        let start = CurvePoint {
+            x: 1_000.0,
+            y: 2_000.0,
+            heading: -0.4,
+            curvature: 0.0,
+        };
+        let (sigma, length, h) = (1.0 / (2_000.0 * 50.0), 2_000.0, 0.4);
+        let (points, end) = sampled(start, sigma, length, h);
+        assert_eq!(points.len(), 5_000);
+        let mut worst = 0.0_f64;
+        for (j, p) in points
+            .iter()
+            .enumerate()
+            .step_by(37)
+            .chain([(4_999, &points[4_999])])
+        {
+            let exact = advance(start, sigma, h * j as f64);
+            worst = worst.max((p.x - exact.x).abs().max((p.y - exact.y).abs()));
+            assert!((p.heading - exact.heading).abs() < 1e-12, "sample {j}");
+            assert!((p.curvature - exact.curvature).abs() < 1e-15, "sample {j}");
+        }
+        let exact = advance(start, sigma, length);
+        worst = worst.max((end.x - exact.x).abs().max((end.y - exact.y).abs()));
+        // 62 anchors of rounding on coordinates of about 2 km.
+        assert!(worst < 1e-9, "{worst} m");
+        // Beyond the first span the anchors take over, so the bits are not the start's.
+        assert!(
+            points[200..]
+                .iter()
+                .enumerate()
+                .any(|(j, p)| *p != advance(start, sigma, h * (j + 200) as f64))
+        );
     }
 
     #[test]

@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Result, TrackError};
 use crate::format::{ElementSpec, MarkingSpec, RoadSpec, TrackSpec};
-use crate::geometry::{CurvePoint, advance};
+use crate::geometry::{CurvePoint, advance, sample};
 use crate::index::SampleGrid;
 
 /// Default spacing of centre-line samples in metres.
@@ -135,23 +135,14 @@ impl Track {
             point.curvature = e.curvature_start;
             let n = (e.length_m / limits.sample_spacing_m).ceil().max(1.0) as usize;
             let h = e.length_m / n as f64;
-            let start = point;
-            for j in 0..n {
-                // Each sample is advanced from the element start, so rounding does not
-                // accumulate within an element.
-                let p = if j == 0 {
-                    start
-                } else {
-                    advance(start, sigma, h * j as f64)
-                };
+            point = sample(point, sigma, e.length_m, n, h, |j, p| {
                 samples.push(Sample {
                     s: s0 + h * j as f64,
                     point: p,
                     sigma,
                     element: i,
                 });
-            }
-            point = advance(start, sigma, e.length_m);
+            });
             s0 += e.length_m;
         }
         let last = spec.elements.len() - 1;

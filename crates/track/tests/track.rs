@@ -162,21 +162,25 @@ fn frenet_on_an_arc_matches_the_circle() {
 }
 
 /// Standard clothoid from the origin, heading 0, curvature s / A^2, by its Fresnel series
-/// (independent of the crate's quadrature).
+/// (independent of the crate's quadrature), in powers of the heading theta = s^2 / (2 A^2)
+/// so that no term overflows: x = s sum (-1)^n theta^(2n) / ((4n+1) (2n)!), y = s sum
+/// (-1)^n theta^(2n+1) / ((4n+3) (2n+1)!).
 fn fresnel(a2: f64, s: f64) -> (f64, f64) {
+    let theta = s * s / (2.0 * a2);
     let (mut x, mut y) = (0.0, 0.0);
-    let mut fact = 1.0_f64; // (2n)!
-    for n in 0..25 {
-        let nn = f64::from(n);
-        if n > 0 {
-            fact *= (2.0 * nn - 1.0) * (2.0 * nn);
+    let mut term = 1.0_f64; // theta^k / k!
+    for k in 0..60 {
+        if k > 0 {
+            term *= theta / f64::from(k);
         }
-        let c = (2.0 * a2).powi(2 * n);
-        let sign = if n % 2 == 0 { 1.0 } else { -1.0 };
-        x += sign * s.powi(4 * n + 1) / ((4.0 * nn + 1.0) * c * fact);
-        y += sign * s.powi(4 * n + 3) / ((4.0 * nn + 3.0) * c * fact * (2.0 * nn + 1.0) * 2.0 * a2);
+        let sign = if k % 4 < 2 { 1.0 } else { -1.0 };
+        if k % 2 == 0 {
+            x += sign * term / f64::from(2 * k + 1);
+        } else {
+            y += sign * term / f64::from(2 * k + 1);
+        }
     }
-    (x, y)
+    (s * x, s * y)
 }
 
 #[test]
@@ -413,6 +417,32 @@ fn the_same_road_is_recognised_under_another_name_and_start() {
     if let Ok(m) = Track::from_toml_str(&mirrored, Path::new("mem/mirror.toml"), &Limits::default())
     {
         assert!(!te.same_road_as(&m));
+    }
+}
+
+#[test]
+fn a_clothoid_as_long_as_the_route_limit_loads_and_stays_on_the_fresnel_curve() {
+    // Sampling once advanced every sample from its element's start, so the quadrature
+    // grew with the square of a clothoid's length: 10 s for 10 km, a quarter of an hour
+    // for this one (the fuzzer's timeout in CI). Now each sample is at most
+    // ANCHOR_SPAN_M of quadrature from a chained anchor.
+    let (len, radius) = (lanekeep_track::format::MAX_ROUTE_M, 20_000.0);
+    let t = parse(&format!(
+        "[[element]]\ntype = \"clothoid\"\nlength_m = {len}\ndirection = \"left\"\nto_radius_m = {radius}\n"
+    ))
+    .unwrap();
+    assert_eq!(t.length(), len);
+    let a2 = len * radius;
+    for s in [0.5, 31.9, 32.1, 1_000.0, 33_333.3, 77_777.7, len] {
+        let (x, y) = fresnel(a2, s);
+        let p = t.point_at(s);
+        assert!(
+            (p.x - x).abs() < 1e-6 && (p.y - y).abs() < 1e-6,
+            "at {s} m: ({}, {}) vs ({x}, {y})",
+            p.x,
+            p.y
+        );
+        assert!((p.heading - s * s / (2.0 * a2)).abs() < 1e-12);
     }
 }
 
