@@ -12,6 +12,7 @@
 use rayon::prelude::*;
 
 pub use crate::elu::{elu_backward, elu_backward_in_place, elu_in_place};
+use crate::scratch::with_scratch;
 use crate::{dgrad, direct, wgrad};
 
 /// Shape of one convolution.
@@ -211,8 +212,8 @@ pub fn conv_forward_into(x: &[f32], w: &[f32], b: &[f32], s: &ConvShape, act: bo
     let filters = ForwardFilters::new(w, s);
     y.par_chunks_mut(p * k)
         .zip(x.par_chunks(img_in))
-        .for_each_init(Vec::new, |cols, (y_img, x_img)| {
-            conv_forward_image(x_img, &filters, b, s, act, y_img, cols);
+        .for_each(|(y_img, x_img)| {
+            with_scratch(|cols| conv_forward_image(x_img, &filters, b, s, act, y_img, cols));
         });
 }
 
@@ -452,9 +453,10 @@ pub fn conv_backward_into(
     let img_in = s.h * s.w * s.c;
     // Per-image partial weight and bias gradients, each written in place, then reduced
     // in image order: the same sums, in the same order, whatever the thread count.
-    // Buffers are made once per call (im2col scratch once per rayon split), not per
-    // image: with the copy of dx that appended dw and db, fresh zeroed megabytes per
-    // image cost 12 % of training throughput (`bench policy`, 2 threads).
+    // Buffers are made once per call (im2col's scratch is the thread's own, kept between
+    // calls: `scratch.rs`), not per image: with the copy of dx that appended dw and db,
+    // fresh zeroed megabytes per image cost 12 % of training throughput (`bench policy`,
+    // 2 threads).
     assert_eq!(flat.len(), flat_backward_len(s, need_dx));
     let (dw_len, n) = (k * kdim, s.n);
     // Every partial is overwritten below (the weight gemm does not accumulate, the bias
@@ -482,12 +484,10 @@ pub fn conv_backward_into(
         .zip(pdw.par_chunks_mut(dw_len))
         .zip(pdb.par_chunks_mut(k))
         .zip(dx_parts.into_par_iter())
-        .for_each_init(
-            // Scratch, grown by the first image that needs it: im2col's matrix for the
-            // gemm paths, the direct input gradient's rows (the direct weight gradient
-            // needs none).
-            Vec::new,
-            |cols, ((((x_img, dy_img), dw), db), dx_img)| {
+        .for_each(|((((x_img, dy_img), dw), db), dx_img)| {
+            // The thread's scratch: im2col's matrix for the gemm paths, the direct input
+            // gradient's rows (the direct weight gradient needs none).
+            with_scratch(|cols| {
                 match wgrad_kc {
                     Some(kc) => wgrad::weight_grad_image(x_img, dy_img, s, kc, dw),
                     None => weight_grad_image_gemm(x_img, dy_img, s, dw, cols),
@@ -504,8 +504,8 @@ pub fn conv_backward_into(
                         None => input_grad_image_gemm(dy_img, w, s, dx_img, cols),
                     }
                 }
-            },
-        );
+            });
+        });
     // `0.0 + v` for the first image, as the sums into a zeroed buffer always were (it
     // turns -0 into +0, so the bits are those of every earlier version).
     dw.fill(0.0);
@@ -620,6 +620,48 @@ mod tests {
             .collect();
         for (a, b) in db.iter().zip(&sums) {
             assert!((a - b).abs() < 1e-4);
+        }
+    }
+
+    #[test]
+    fn no_kernel_reads_what_an_earlier_call_left_in_the_thread_scratch() {
+        // Each of PilotNet's layers forward and backward, every path (gemm, direct;
+        // batches of 9 take conv3 and conv4 onto the direct forward), on a new thread
+        // against one whose scratch is full of NaN: the same bits.
+        let run = |poison: bool| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(1)
+                .build()
+                .expect("pool");
+            pool.install(|| {
+                if poison {
+                    with_scratch(|b| {
+                        b.clear();
+                        b.resize(1 << 20, f32::NAN);
+                    });
+                }
+                let mut out = Vec::new();
+                for (l, s) in crate::direct::tests::pilotnet_shapes()
+                    .into_iter()
+                    .enumerate()
+                {
+                    let s = ConvShape { n: 9, ..s };
+                    let seed = 20 + 4 * l as u32;
+                    let (x, w, b) = (
+                        data(s.x_len(), seed),
+                        data(s.w_len(), seed + 1),
+                        data(s.k, seed + 2),
+                    );
+                    out.push(conv_forward(&x, &w, &b, &s, true));
+                    let (dx, dw, db) = conv_backward(&x, &w, &data(s.y_len(), seed + 3), &s, l > 0);
+                    out.extend([dx, dw, db]);
+                }
+                out
+            })
+        };
+        let (fresh, poisoned) = (run(false), run(true));
+        for (i, (a, b)) in fresh.iter().zip(&poisoned).enumerate() {
+            crate::direct::tests::assert_same_bits(b, a, &format!("output {i}"));
         }
     }
 

@@ -37,6 +37,7 @@ pub mod kernels;
 pub mod model;
 pub mod ops;
 pub mod rehearsal;
+mod scratch;
 pub mod step;
 pub mod train;
 pub mod wgrad;
