@@ -7,15 +7,16 @@
 #   fuzz/run.sh            # 30 s per target (what CI runs)
 #   fuzz/run.sh 600        # longer, when hunting
 #
-# Seeds: the repository's own tracks and presets, and fuzz/seeds/TARGET/ for the binary
-# formats; what a run learns goes to a scratch corpus under target/fuzz-corpus/, never
-# into the repository.
+# Seeds: the repository's own tracks and presets, fuzz/seeds/TARGET/ for the binary
+# formats, and in fuzz/seeds/track/ valid tracks that were once slow to load (libFuzzer's
+# 10 s timeout per input catches such a regression); what a run learns goes to a scratch
+# corpus under target/fuzz-corpus/, never into the repository.
 set -euo pipefail
 cd "$(dirname "$0")"
 secs=${1:-30}
 targets=(track config sweep manifest checkpoint)
 declare -A seeds=(
-  [track]="../tracks ../tracks/extrapolation ../tests/fixtures"
+  [track]="../tracks ../tracks/extrapolation ../tests/fixtures seeds/track"
   [config]="../assets/experiments"
   [sweep]="../assets/sweeps"
   [manifest]="seeds/manifest"

@@ -27,19 +27,20 @@ impl SampleGrid {
         ((x / cell).floor() as i64, (y / cell).floor() as i64)
     }
 
+    /// The cells that touch the disc of radius `r` around (x, y): each cell's sample
+    /// indices, ascending (so by arc length too).
+    pub(crate) fn cells_near(&self, x: f64, y: f64, r: f64) -> impl Iterator<Item = &[usize]> {
+        let (x0, y0) = Self::key(self.cell, x - r, y - r);
+        let (x1, y1) = Self::key(self.cell, x + r, y + r);
+        (x0..=x1)
+            .flat_map(move |cx| (y0..=y1).map(move |cy| (cx, cy)))
+            .filter_map(|key| self.cells.get(&key).map(Vec::as_slice))
+    }
+
     /// Indices of samples in the cells that touch the disc of radius `r` around (x, y),
     /// in ascending order (a superset of the samples within `r`).
     pub(crate) fn near(&self, x: f64, y: f64, r: f64) -> Vec<usize> {
-        let (x0, y0) = Self::key(self.cell, x - r, y - r);
-        let (x1, y1) = Self::key(self.cell, x + r, y + r);
-        let mut out = Vec::new();
-        for cx in x0..=x1 {
-            for cy in y0..=y1 {
-                if let Some(v) = self.cells.get(&(cx, cy)) {
-                    out.extend_from_slice(v);
-                }
-            }
-        }
+        let mut out: Vec<usize> = self.cells_near(x, y, r).flatten().copied().collect();
         out.sort_unstable();
         out
     }

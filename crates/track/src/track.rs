@@ -311,27 +311,41 @@ impl Track {
         // are always more than a road width apart in the plane on a route that does not
         // fold back, so anything closer is a crossing or an overlap.
         let window = 2.0 * w + 1.0;
-        for (i, a) in self.samples.iter().enumerate() {
-            for j in self.grid.near(a.point.x, a.point.y, w) {
-                if j <= i {
-                    continue;
-                }
-                let b = &self.samples[j];
-                if b.s - a.s <= window {
-                    continue;
-                }
-                let d = (a.point.x - b.point.x).hypot(a.point.y - b.point.y);
-                if d < w {
-                    return Err(TrackError::SelfIntersection {
-                        path: self.source.clone(),
-                        first_element: a.element + 1,
-                        first_s: a.s,
-                        second_element: b.element + 1,
-                        second_s: b.s,
-                        distance_m: d,
-                        road_width_m: w,
-                    });
-                }
+        // Cells one road width wide (at least a metre, so that an absurdly narrow road
+        // does not put every sample into one saturated cell): nine per query. Each sample's cost is the samples
+        // of those cells that are beyond its window along the route (a cell's indices
+        // ascend, so a binary search skips the rest); no list is built or sorted per
+        // sample. Once that was a sorted list of all 81 ten-metre cells' samples: 10 s
+        // in the fuzzer's build for a 100 km serpentine of 40 m roads.
+        let grid = SampleGrid::new(&self.samples, w.max(1.0));
+        let samples = &self.samples;
+        let clearly_far = (w * (1.0 + 1e-9)).powi(2);
+        for a in samples {
+            // The first sample (lowest index) beyond the window and closer than w.
+            let hit = grid
+                .cells_near(a.point.x, a.point.y, w)
+                .filter_map(|cell| {
+                    let from = cell.partition_point(|&j| samples[j].s - a.s <= window);
+                    cell[from..].iter().copied().find(|&j| {
+                        let b = &samples[j].point;
+                        let (dx, dy) = (a.point.x - b.x, a.point.y - b.y);
+                        // The square, a little generous, rules out most samples without
+                        // the exact (and slower) hypot that decides.
+                        dx * dx + dy * dy < clearly_far && dx.hypot(dy) < w
+                    })
+                })
+                .min();
+            if let Some(j) = hit {
+                let b = &samples[j];
+                return Err(TrackError::SelfIntersection {
+                    path: self.source.clone(),
+                    first_element: a.element + 1,
+                    first_s: a.s,
+                    second_element: b.element + 1,
+                    second_s: b.s,
+                    distance_m: (a.point.x - b.point.x).hypot(a.point.y - b.point.y),
+                    road_width_m: w,
+                });
             }
         }
         Ok(())
