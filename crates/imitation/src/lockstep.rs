@@ -7,10 +7,15 @@
 //! run's frames do not depend on which renderer drew them, so every run is bit-identical
 //! to the same run driven alone ([`crate::experiment::workers::drive_policy`]).
 //!
-//! Not yet what the evaluation round uses: with today's kernels a batch costs what its
-//! frames cost one by one (the convolutions work image by image so that results never
-//! depend on the batch), and the lockstep's per-decision barrier costs more than batching
-//! saves. `lanekeep bench loop` measures both: 130x against 145x real time (2 cores).
+//! Not what the evaluation round uses on the CPU: there a batch costs what its frames
+//! cost one by one (the convolutions work image by image, so that results never depend
+//! on the batch, and each image's work already runs close to the core's FMA peak), the
+//! runs driven one per core keep both cores as busy, and the lockstep adds a barrier per
+//! decision and an uneven split of the cameras (9 runs on 2 cores). Nor does one
+//! submission for several cameras help lavapipe (`lanekeep bench render`: batched model
+//! inputs are slower per frame than single ones). `lanekeep bench loop` measures both
+//! loops side by side (2026-12-17, 2 cores: 207-209x real time one run per core, 200-204x
+//! in lockstep).
 
 use lanekeep_policy::PilotNet;
 use lanekeep_render::{Backend, CameraConfig, Image};
