@@ -95,7 +95,7 @@ pub const ANCHOR_SPAN_M: f64 = 32.0;
 ///
 /// Each point is advanced from an anchor at most [`ANCHOR_SPAN_M`] before it, so the
 /// quadrature work grows linearly with the element's length: advancing every sample of a
-/// 10 km clothoid from its start took 10 s, a 100 km one a quarter of an hour. The first
+/// 10 km clothoid from its start took 10 s, so a 100 km one some 17 minutes. The first
 /// anchor is `start` and each next one is advanced from the last, so an element no longer
 /// than the span (and every straight and arc, whose closed forms cost nothing) is sampled
 /// exactly as `advance(start, sigma, j * h)`; beyond it the anchors carry a rounding error
