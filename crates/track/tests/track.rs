@@ -424,8 +424,8 @@ fn the_same_road_is_recognised_under_another_name_and_start() {
 fn a_clothoid_as_long_as_the_route_limit_loads_and_stays_on_the_fresnel_curve() {
     // Sampling once advanced every sample from its element's start, so the quadrature
     // grew with the square of a clothoid's length: 10 s for 10 km, so some 17 minutes
-    // for this one (CI's fuzzer timed out on a long clothoid). Now each sample is at most
-    // ANCHOR_SPAN_M of quadrature from a chained anchor.
+    // for this one (CI's track fuzzer timed out, likely on such an input). Now each
+    // sample is at most ANCHOR_SPAN_M of quadrature from a chained anchor.
     let (len, radius) = (lanekeep_track::format::MAX_ROUTE_M, 20_000.0);
     let t = parse(&format!(
         "[[element]]\ntype = \"clothoid\"\nlength_m = {len}\ndirection = \"left\"\nto_radius_m = {radius}\n"
