@@ -7,16 +7,18 @@
 #   fuzz/run.sh            # 30 s per target (what CI runs)
 #   fuzz/run.sh 600        # longer, when hunting
 #
-# Seeds: the repository's own tracks and presets, fuzz/seeds/TARGET/ for the binary
-# formats, and in fuzz/seeds/track/ valid tracks that were once slow to load (libFuzzer's
-# 10 s timeout per input catches such a regression); what a run learns goes to a scratch
-# corpus under target/fuzz-corpus/, never into the repository.
+# Seeds: the repository's own tracks and presets, and fuzz/seeds/TARGET/ for the binary
+# formats; what a run learns goes to a scratch corpus under target/fuzz-corpus/, never
+# into the repository. Before fuzzing, each target runs once on every input of
+# fuzz/slow/TARGET/ (valid inputs that were once slow to load) with a 5 s timeout: a
+# regression fails here for sure, not only when a fuzz run happens upon one. They are
+# not seeds: mutating megabyte-scale routes would spend the fuzzing budget on them.
 set -euo pipefail
 cd "$(dirname "$0")"
 secs=${1:-30}
 targets=(track config sweep manifest checkpoint)
 declare -A seeds=(
-  [track]="../tracks ../tracks/extrapolation ../tests/fixtures seeds/track"
+  [track]="../tracks ../tracks/extrapolation ../tests/fixtures"
   [config]="../assets/experiments"
   [sweep]="../assets/sweeps"
   [manifest]="seeds/manifest"
@@ -44,6 +46,17 @@ scratch=../target/fuzz-corpus
 status=0
 for t in "${targets[@]}"; do
   mkdir -p "$scratch/$t" "artifacts/$t"
+  if [[ -d "slow/$t" ]]; then
+    echo "== $t on the inputs that were once slow (slow/$t/)"
+    if ! "$bin/$t" -timeout=5 -rss_limit_mb=2048 -malloc_limit_mb=1024 slow/"$t"/* \
+        >"$scratch/$t.slow.log" 2>&1; then
+      tail -20 "$scratch/$t.slow.log" >&2
+      echo "fuzz target $t: an input of fuzz/slow/$t/ failed or took over 5 s" >&2
+      status=1
+    else
+      grep -E "^Executed" "$scratch/$t.slow.log" || true
+    fi
+  fi
   echo "== fuzz $t for ${secs} s"
   log="$scratch/$t.log"
   # shellcheck disable=SC2086 # the seed folders are words
