@@ -12,7 +12,7 @@
 # into the repository. Before fuzzing, each target runs once on every input of
 # fuzz/slow/TARGET/ (valid inputs that were once slow to load) with a 5 s timeout: a
 # regression fails here for sure, not only when a fuzz run happens upon one. They are
-# not seeds: mutating megabyte-scale routes would spend the fuzzing budget on them.
+# not seeds: mutating 100 km routes would spend the fuzzing budget on them.
 set -euo pipefail
 cd "$(dirname "$0")"
 secs=${1:-30}

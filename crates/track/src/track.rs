@@ -312,11 +312,12 @@ impl Track {
         // fold back, so anything closer is a crossing or an overlap.
         let window = 2.0 * w + 1.0;
         // Cells one road width wide (at least a metre, so that an absurdly narrow road
-        // does not put every sample into one saturated cell): nine per query. Each sample's cost is the samples
-        // of those cells that are beyond its window along the route (a cell's indices
-        // ascend, so a binary search skips the rest); no list is built or sorted per
-        // sample. Once that was a sorted list of all 81 ten-metre cells' samples: 10 s
-        // in the fuzzer's build for a 100 km serpentine of 40 m roads.
+        // does not put every sample into one saturated cell): nine per query. Each
+        // sample's cost is the samples of those cells that are beyond its window along
+        // the route (a cell's indices ascend, so a binary search skips the rest); no
+        // list is built or sorted per sample. Once that was a sorted list of all 81
+        // ten-metre cells' samples: 10 s in the fuzzer's build for a 100 km serpentine
+        // of 40 m road.
         let grid = SampleGrid::new(&self.samples, w.max(1.0));
         let samples = &self.samples;
         let clearly_far = (w * (1.0 + 1e-9)).powi(2);
