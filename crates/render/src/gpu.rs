@@ -7,6 +7,7 @@ use wgpu::util::DeviceExt;
 
 use crate::camera::{CameraConfig, CameraPose, Mat4};
 use crate::error::{RenderError, Result};
+use crate::frustum::Frustum;
 use crate::preprocess::{Image, box_downsample};
 use crate::scene::{SKY, Scene, SceneConfig, Vertex, build_scene, sun_direction};
 
@@ -43,6 +44,19 @@ impl Backend {
             _ => None,
         }
     }
+}
+
+/// Which scene chunks a render draws. Both give the same pixels, bit for bit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Drawing {
+    /// Every chunk ahead of the camera within its far distance: a half-disc, about three
+    /// times the horizontal field of view. The renderer as it was, kept to test and
+    /// measure the default against.
+    AllAhead,
+    /// Of those, only the chunks that reach into the view volume: a chunk wholly outside
+    /// it would be clipped away, so the rasterizer need not transform, clip and bin it.
+    #[default]
+    Culled,
 }
 
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
@@ -88,6 +102,7 @@ pub struct Renderer {
     adapter: String,
     triangles: usize,
     track_source: std::path::PathBuf,
+    drawing: Drawing,
 }
 
 struct Built {
@@ -274,6 +289,7 @@ impl Renderer {
             scene: *scene,
             adapter: adapter_name,
             triangles: built.triangles,
+            drawing: Drawing::default(),
         })
     }
 
@@ -329,6 +345,11 @@ impl Renderer {
         self.triangles
     }
 
+    /// What later renders draw (the images are the same either way).
+    pub fn set_drawing(&mut self, drawing: Drawing) {
+        self.drawing = drawing;
+    }
+
     /// The camera configuration.
     pub fn camera(&self) -> &CameraConfig {
         &self.camera
@@ -382,10 +403,10 @@ impl Renderer {
         })
     }
 
-    fn uniforms_for(&self, pose: &CameraPose, proj: &Mat4) -> Uniforms {
+    fn uniforms_for(&self, view_proj: &Mat4, pose: &CameraPose) -> Uniforms {
         let s = sun_direction(&self.scene);
         Uniforms {
-            view_proj: proj.mul(&pose.view()).to_gpu(),
+            view_proj: view_proj.to_gpu(),
             eye: [
                 pose.eye[0] as f32,
                 pose.eye[1] as f32,
@@ -427,9 +448,14 @@ impl Renderer {
             self.bind_group = g;
             self.uniform_slots = u64::from(n);
         }
+        let view_projs: Vec<Mat4> = poses.iter().map(|p| proj.mul(&p.view())).collect();
+        let frustums: Vec<Option<Frustum>> = view_projs
+            .iter()
+            .map(|vp| (self.drawing == Drawing::Culled).then(|| Frustum::of(vp)))
+            .collect();
         let mut data = vec![0u8; (UNIFORM_STRIDE * u64::from(n)) as usize];
-        for (i, pose) in poses.iter().enumerate() {
-            let u = self.uniforms_for(pose, proj);
+        for (i, (pose, vp)) in poses.iter().zip(&view_projs).enumerate() {
+            let u = self.uniforms_for(vp, pose);
             let off = i * UNIFORM_STRIDE as usize;
             data[off..off + std::mem::size_of::<Uniforms>()]
                 .copy_from_slice(bytemuck::bytes_of(&u));
@@ -481,7 +507,8 @@ impl Renderer {
                     &[(u64::from(i) * UNIFORM_STRIDE) as u32],
                 );
                 let pose = &poses[i as usize];
-                for c in self.scene_chunks.visible(pose.eye, pose.forward, far) {
+                let view = frustums[i as usize].as_ref();
+                for c in self.scene_chunks.visible(pose.eye, pose.forward, far, view) {
                     pass.draw_indexed(c.first_index..c.first_index + c.index_count, 0, 0..1);
                 }
             }

@@ -16,12 +16,14 @@
 
 pub mod camera;
 pub mod error;
+pub mod frustum;
 mod gpu;
 pub mod preprocess;
 pub mod scene;
 
 pub use camera::{CameraConfig, CameraPose, Mat4, project_to_pixel};
 pub use error::{RenderError, Result};
-pub use gpu::{Backend, Renderer};
+pub use frustum::Frustum;
+pub use gpu::{Backend, Drawing, Renderer};
 pub use preprocess::{Image, box_downsample, crop_below_horizon, preprocess, resize};
 pub use scene::{Chunk, PAINT_HEIGHT_M, Scene, SceneConfig, build_scene};

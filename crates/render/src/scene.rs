@@ -3,6 +3,8 @@
 use lanekeep_track::Track;
 use serde::{Deserialize, Serialize};
 
+use crate::frustum::Frustum;
+
 /// One vertex: position, normal, colour, material (see `shaders/scene.wgsl`).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
@@ -206,7 +208,9 @@ pub struct Chunk {
     pub index_count: u32,
     /// Centre of the bounding circle (x, y).
     pub centre: [f64; 2],
-    /// Radius of the bounding circle (includes object heights' reach).
+    /// Radius of the bounding circle, with heights added, so that it also bounds a ball
+    /// around the centre on the ground: a vertex's planar distance plus its height is at
+    /// least its distance.
     pub radius: f64,
     /// Drawn whatever the camera (the ground plane).
     pub always: bool,
@@ -239,7 +243,7 @@ impl Scene {
         let cy = verts.iter().map(|p| f64::from(p[1])).sum::<f64>() / n;
         let radius = verts
             .iter()
-            .map(|p| (f64::from(p[0]) - cx).hypot(f64::from(p[1]) - cy) + f64::from(p[2]))
+            .map(|p| (f64::from(p[0]) - cx).hypot(f64::from(p[1]) - cy) + f64::from(p[2]).abs())
             .fold(0.0, f64::max);
         self.chunks.push(Chunk {
             first_index: first as u32,
@@ -250,13 +254,17 @@ impl Scene {
         });
     }
 
-    /// Chunks worth drawing from `eye` looking along `forward` (x, y), within `far` metres.
-    pub fn visible(
-        &self,
+    /// Chunks worth drawing from `eye` looking along `forward` (x, y), within `far` metres:
+    /// those ahead of the camera's vertical plane, and of those, with `view`, only the ones
+    /// that reach into the view volume (which leaves the image bit-identical; see
+    /// [`Frustum`]).
+    pub fn visible<'a>(
+        &'a self,
         eye: [f64; 3],
         forward: [f64; 3],
         far: f64,
-    ) -> impl Iterator<Item = &Chunk> {
+        view: Option<&'a Frustum>,
+    ) -> impl Iterator<Item = &'a Chunk> {
         let fl = forward[0].hypot(forward[1]).max(1e-9);
         let (fx, fy) = (forward[0] / fl, forward[1] / fl);
         self.chunks.iter().filter(move |c| {
@@ -265,7 +273,8 @@ impl Scene {
             }
             let (dx, dy) = (c.centre[0] - eye[0], c.centre[1] - eye[1]);
             let d = dx.hypot(dy);
-            d - c.radius < far && dx * fx + dy * fy > -c.radius
+            let ahead = d - c.radius < far && dx * fx + dy * fy > -c.radius;
+            ahead && !view.is_some_and(|f| f.excludes([c.centre[0], c.centre[1], 0.0], c.radius))
         })
     }
 }

@@ -5,8 +5,8 @@
 use std::path::{Path, PathBuf};
 
 use lanekeep_render::{
-    Backend, CameraConfig, CameraPose, Image, PAINT_HEIGHT_M, Renderer, SceneConfig, preprocess,
-    project_to_pixel,
+    Backend, CameraConfig, CameraPose, Drawing, Image, PAINT_HEIGHT_M, Renderer, SceneConfig,
+    preprocess, project_to_pixel,
 };
 use lanekeep_track::Track;
 
@@ -217,4 +217,74 @@ fn auto_never_mixes_vulkan_and_gl() {
         }
         Err(_) => assert!(auto.adapter().contains("Gl"), "{}", auto.adapter()),
     }
+}
+
+/// `n` poses spread along `t`, off the lane centre and turned away from the route by
+/// turns, so that chunks sit at every edge of the view.
+fn poses_along(t: &Track, cam: &CameraConfig, n: usize) -> Vec<CameraPose> {
+    (0..n)
+        .map(|i| {
+            let s = t.length() * i as f64 / n as f64;
+            let offset = [-1.5, 0.0, 1.5][i % 3];
+            let turn = [-25.0f64, 0.0, 10.0, 25.0][i % 4].to_radians();
+            let (x, y) = t.offset_point(s, t.right_lane_offset() + offset);
+            CameraPose::on_car(cam, x, y, t.point_at(s).heading + turn)
+        })
+        .collect()
+}
+
+#[test]
+fn culled_drawing_draws_fewer_triangles_and_the_same_pixels() {
+    let tracks = [
+        fixture("short_sharp"),
+        Track::load(repo().join("tracks/train1.toml")).unwrap(),
+    ];
+    let (mut ahead, mut framed) = (0, 0);
+    for t in &tracks {
+        let mut r = renderer(t);
+        let cam = *r.camera();
+        let poses = poses_along(t, &cam, 120);
+
+        let scene = lanekeep_render::build_scene(t, &SceneConfig::default());
+        for p in &poses {
+            let f = lanekeep_render::Frustum::of(&cam.input_projection().mul(&p.view()));
+            let triangles = |c: &lanekeep_render::Chunk| c.index_count as usize / 3;
+            ahead += scene
+                .visible(p.eye, p.forward, cam.far_m, None)
+                .map(triangles)
+                .sum::<usize>();
+            framed += scene
+                .visible(p.eye, p.forward, cam.far_m, Some(&f))
+                .map(triangles)
+                .sum::<usize>();
+        }
+
+        // What the view volume skips is never seen: every image is the same, bit for bit.
+        let mut render = |drawing: Drawing| {
+            r.set_drawing(drawing);
+            let singles: Vec<Image> = poses.iter().map(|p| r.render_input(p).unwrap()).collect();
+            let batched = r.render_inputs(&poses[..9]).unwrap();
+            let frames: Vec<Image> = poses
+                .iter()
+                .step_by(poses.len() / 4)
+                .map(|p| r.render_frame(p).unwrap())
+                .collect();
+            (singles, batched, frames)
+        };
+        let (a, b) = (render(Drawing::AllAhead), render(Drawing::Culled));
+        for (i, (x, y)) in a.0.iter().zip(&b.0).enumerate() {
+            assert!(x == y, "{}: model input {i} differs", t.source().display());
+        }
+        assert!(
+            a.1 == b.1,
+            "{}: a batch of inputs differs",
+            t.source().display()
+        );
+        assert!(a.2 == b.2, "{}: a full frame differs", t.source().display());
+    }
+    // And it does skip: summed over the poses, far fewer triangles are drawn.
+    assert!(
+        framed * 10 < ahead * 9,
+        "{framed} triangles drawn against {ahead}"
+    );
 }
