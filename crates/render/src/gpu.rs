@@ -53,8 +53,9 @@ pub enum Drawing {
     /// times the horizontal field of view. The renderer as it was, kept to test and
     /// measure the default against.
     AllAhead,
-    /// Of those, only the chunks that reach into the view volume: a chunk wholly outside
-    /// it would be clipped away, so the rasterizer need not transform, clip and bin it.
+    /// Of those, only the runs of triangles that reach into the view volume (see
+    /// [`crate::scene::Group`]): a triangle wholly outside it would be clipped away, so
+    /// the rasterizer need not transform, clip and bin it.
     #[default]
     Culled,
 }
@@ -495,6 +496,7 @@ impl Renderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
+            let mut ranges = Vec::new();
             pass.set_pipeline(&self.pipeline);
             pass.set_vertex_buffer(0, self.vertices.slice(..));
             pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
@@ -508,8 +510,10 @@ impl Renderer {
                 );
                 let pose = &poses[i as usize];
                 let view = frustums[i as usize].as_ref();
-                for c in self.scene_chunks.visible(pose.eye, pose.forward, far, view) {
-                    pass.draw_indexed(c.first_index..c.first_index + c.index_count, 0, 0..1);
+                self.scene_chunks
+                    .draws(pose.eye, pose.forward, far, view, &mut ranges);
+                for r in ranges.drain(..) {
+                    pass.draw_indexed(r, 0, 0..1);
                 }
             }
         }

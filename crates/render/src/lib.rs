@@ -26,4 +26,4 @@ pub use error::{RenderError, Result};
 pub use frustum::Frustum;
 pub use gpu::{Backend, Drawing, Renderer};
 pub use preprocess::{Image, box_downsample, crop_below_horizon, preprocess, resize};
-pub use scene::{Chunk, PAINT_HEIGHT_M, Scene, SceneConfig, build_scene};
+pub use scene::{Chunk, GROUP_TRIANGLES, Group, PAINT_HEIGHT_M, Scene, SceneConfig, build_scene};

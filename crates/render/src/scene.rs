@@ -199,7 +199,8 @@ impl Mix {
     }
 }
 
-/// A stretch of the scene that is drawn or skipped as a whole.
+/// A stretch of the scene, skipped as a whole when it lies behind the camera, beyond its
+/// far distance or outside its view.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Chunk {
     /// First index in [`Scene::mesh`]'s index list.
@@ -214,7 +215,31 @@ pub struct Chunk {
     pub radius: f64,
     /// Drawn whatever the camera (the ground plane).
     pub always: bool,
+    /// Its triangles' groups: `Scene::groups[first_group..first_group + group_count]`.
+    pub first_group: u32,
+    /// Number of groups.
+    pub group_count: u32,
 }
+
+/// A run of at most [`GROUP_TRIANGLES`] consecutive triangles of one chunk, with a ball
+/// that bounds them: the unit of culling against the view volume.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Group {
+    /// First index in [`Scene::mesh`]'s index list.
+    pub first_index: u32,
+    /// Number of indices.
+    pub index_count: u32,
+    /// Centre of the bounding ball.
+    pub centre: [f64; 3],
+    /// Its radius.
+    pub radius: f64,
+}
+
+/// Triangles per [`Group`]. A chunk's triangles come in build order, a strip's quads
+/// along the route and each object's faces together, so a run of consecutive triangles is
+/// compact in space. Small groups fit the view closely; adjacent kept groups are drawn in
+/// one call, so their number costs little.
+pub const GROUP_TRIANGLES: usize = 16;
 
 /// The scene: one mesh, cut into chunks along the route for view culling.
 #[derive(Debug, Clone, Default)]
@@ -223,6 +248,8 @@ pub struct Scene {
     pub mesh: Mesh,
     /// Chunks in route order; the first is the ground.
     pub chunks: Vec<Chunk>,
+    /// The chunks' triangle groups, in index order.
+    pub groups: Vec<Group>,
 }
 
 /// Length of route per chunk, metres.
@@ -245,12 +272,39 @@ impl Scene {
             .iter()
             .map(|p| (f64::from(p[0]) - cx).hypot(f64::from(p[1]) - cy) + f64::from(p[2]).abs())
             .fold(0.0, f64::max);
+        let first_group = self.groups.len();
+        let mut start = first;
+        while start < self.mesh.indices.len() {
+            let end = (start + 3 * GROUP_TRIANGLES).min(self.mesh.indices.len());
+            let pts: Vec<[f64; 3]> = self.mesh.indices[start..end]
+                .iter()
+                .map(|&i| self.mesh.vertices[i as usize].position.map(f64::from))
+                .collect();
+            let m = pts.len() as f64;
+            let centre = [0, 1, 2].map(|k| pts.iter().map(|p| p[k]).sum::<f64>() / m);
+            let radius = pts
+                .iter()
+                .map(|p| {
+                    let d = [p[0] - centre[0], p[1] - centre[1], p[2] - centre[2]];
+                    (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+                })
+                .fold(0.0, f64::max);
+            self.groups.push(Group {
+                first_index: start as u32,
+                index_count: (end - start) as u32,
+                centre,
+                radius,
+            });
+            start = end;
+        }
         self.chunks.push(Chunk {
             first_index: first as u32,
             index_count: count as u32,
             centre: [cx, cy],
             radius,
             always,
+            first_group: first_group as u32,
+            group_count: (self.groups.len() - first_group) as u32,
         });
     }
 
@@ -276,6 +330,35 @@ impl Scene {
             let ahead = d - c.radius < far && dx * fx + dy * fy > -c.radius;
             ahead && !view.is_some_and(|f| f.excludes([c.centre[0], c.centre[1], 0.0], c.radius))
         })
+    }
+
+    /// The index ranges to draw for one view, in order, into `out` (cleared first):
+    /// without `view`, every chunk [`Scene::visible`] gives, whole; with it, only their
+    /// groups that reach into the view volume, adjacent ones joined into one range. Either
+    /// way the triangles that can reach the image are drawn, in the same order.
+    pub fn draws(
+        &self,
+        eye: [f64; 3],
+        forward: [f64; 3],
+        far: f64,
+        view: Option<&Frustum>,
+        out: &mut Vec<std::ops::Range<u32>>,
+    ) {
+        out.clear();
+        for c in self.visible(eye, forward, far, view) {
+            let Some(f) = view else {
+                out.push(c.first_index..c.first_index + c.index_count);
+                continue;
+            };
+            let groups = &self.groups[c.first_group as usize..][..c.group_count as usize];
+            for g in groups.iter().filter(|g| !f.excludes(g.centre, g.radius)) {
+                let r = g.first_index..g.first_index + g.index_count;
+                match out.last_mut() {
+                    Some(last) if last.end == r.start => last.end = r.end,
+                    _ => out.push(r),
+                }
+            }
+        }
     }
 }
 

@@ -246,17 +246,15 @@ fn culled_drawing_draws_fewer_triangles_and_the_same_pixels() {
         let poses = poses_along(t, &cam, 120);
 
         let scene = lanekeep_render::build_scene(t, &SceneConfig::default());
+        let mut ranges = Vec::new();
         for p in &poses {
             let f = lanekeep_render::Frustum::of(&cam.input_projection().mul(&p.view()));
-            let triangles = |c: &lanekeep_render::Chunk| c.index_count as usize / 3;
-            ahead += scene
-                .visible(p.eye, p.forward, cam.far_m, None)
-                .map(triangles)
-                .sum::<usize>();
-            framed += scene
-                .visible(p.eye, p.forward, cam.far_m, Some(&f))
-                .map(triangles)
-                .sum::<usize>();
+            let mut triangles = |view: Option<&lanekeep_render::Frustum>| {
+                scene.draws(p.eye, p.forward, cam.far_m, view, &mut ranges);
+                ranges.iter().map(|r| r.len() / 3).sum::<usize>()
+            };
+            ahead += triangles(None);
+            framed += triangles(Some(&f));
         }
 
         // What the view volume skips is never seen: every image is the same, bit for bit.
@@ -284,7 +282,7 @@ fn culled_drawing_draws_fewer_triangles_and_the_same_pixels() {
     }
     // And it does skip: summed over the poses, far fewer triangles are drawn.
     assert!(
-        framed * 10 < ahead * 9,
+        framed * 10 < ahead * 8,
         "{framed} triangles drawn against {ahead}"
     );
 }
