@@ -1,15 +1,17 @@
-//! The view volume of one camera, for skipping scene chunks that cannot reach the image.
+//! The view volume of one camera, for skipping the parts of the scene that cannot reach
+//! the image.
 //!
 //! The rasterizer clips every triangle to the view volume and scissors every fragment to
 //! its tile, so a triangle wholly outside the volume writes no pixel. Skipping the chunks
-//! whose bounds lie outside it therefore leaves each image bit-identical, while software
-//! rasterizers (lavapipe, llvmpipe) no longer transform, clip and bin their triangles.
+//! and runs of triangles whose bounds lie outside it therefore leaves each image
+//! bit-identical, while software rasterizers (lavapipe, llvmpipe) no longer transform,
+//! clip and bin those triangles.
 
 use crate::camera::Mat4;
 
 /// Slack added to every test, metres: the GPU transforms `f32` positions with an `f32`
 /// matrix, so a vertex's clip coordinates differ from this module's `f64` ones by about
-/// 1e-3 m at the 10 km a track may span. A chunk is skipped only when it is this much
+/// 1e-3 m at the 10 km a track may span. A ball is excluded only when it lies this much
 /// further outside than its radius.
 const MARGIN_M: f64 = 1.0;
 
