@@ -104,6 +104,7 @@ pub struct Renderer {
     triangles: usize,
     track_source: std::path::PathBuf,
     drawing: Drawing,
+    drawn_triangles: usize,
 }
 
 struct Built {
@@ -291,6 +292,7 @@ impl Renderer {
             adapter: adapter_name,
             triangles: built.triangles,
             drawing: Drawing::default(),
+            drawn_triangles: 0,
         })
     }
 
@@ -349,6 +351,11 @@ impl Renderer {
     /// What later renders draw (the images are the same either way).
     pub fn set_drawing(&mut self, drawing: Drawing) {
         self.drawing = drawing;
+    }
+
+    /// Triangles the last render submitted, over all its views.
+    pub fn drawn_triangles(&self) -> usize {
+        self.drawn_triangles
     }
 
     /// The camera configuration.
@@ -497,6 +504,7 @@ impl Renderer {
                 multiview_mask: None,
             });
             let mut ranges = Vec::new();
+            let mut drawn = 0;
             pass.set_pipeline(&self.pipeline);
             pass.set_vertex_buffer(0, self.vertices.slice(..));
             pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
@@ -513,9 +521,11 @@ impl Renderer {
                 self.scene_chunks
                     .draws(pose.eye, pose.forward, far, view, &mut ranges);
                 for r in ranges.drain(..) {
+                    drawn += r.len() / 3;
                     pass.draw_indexed(r, 0, 0..1);
                 }
             }
+            self.drawn_triangles = drawn;
         }
         enc.copy_texture_to_buffer(
             wgpu::TexelCopyTextureInfo {

@@ -245,31 +245,29 @@ fn culled_drawing_draws_fewer_triangles_and_the_same_pixels() {
         let cam = *r.camera();
         let poses = poses_along(t, &cam, 120);
 
-        let scene = lanekeep_render::build_scene(t, &SceneConfig::default());
-        let mut ranges = Vec::new();
-        for p in &poses {
-            let f = lanekeep_render::Frustum::of(&cam.input_projection().mul(&p.view()));
-            let mut triangles = |view: Option<&lanekeep_render::Frustum>| {
-                scene.draws(p.eye, p.forward, cam.far_m, view, &mut ranges);
-                ranges.iter().map(|r| r.len() / 3).sum::<usize>()
-            };
-            ahead += triangles(None);
-            framed += triangles(Some(&f));
-        }
-
         // What the view volume skips is never seen: every image is the same, bit for bit.
         let mut render = |drawing: Drawing| {
             r.set_drawing(drawing);
-            let singles: Vec<Image> = poses.iter().map(|p| r.render_input(p).unwrap()).collect();
+            let mut triangles = 0;
+            let singles: Vec<Image> = poses
+                .iter()
+                .map(|p| {
+                    let img = r.render_input(p).unwrap();
+                    triangles += r.drawn_triangles();
+                    img
+                })
+                .collect();
             let batched = r.render_inputs(&poses[..9]).unwrap();
             let frames: Vec<Image> = poses
                 .iter()
                 .step_by(poses.len() / 4)
                 .map(|p| r.render_frame(p).unwrap())
                 .collect();
-            (singles, batched, frames)
+            (singles, batched, frames, triangles)
         };
         let (a, b) = (render(Drawing::AllAhead), render(Drawing::Culled));
+        ahead += a.3;
+        framed += b.3;
         for (i, (x, y)) in a.0.iter().zip(&b.0).enumerate() {
             assert!(x == y, "{}: model input {i} differs", t.source().display());
         }
@@ -280,7 +278,8 @@ fn culled_drawing_draws_fewer_triangles_and_the_same_pixels() {
         );
         assert!(a.2 == b.2, "{}: a full frame differs", t.source().display());
     }
-    // And it does skip: summed over the poses, far fewer triangles are drawn.
+    // And the renderer does skip: summed over the model inputs, far fewer triangles are
+    // submitted.
     assert!(
         framed * 10 < ahead * 8,
         "{framed} triangles drawn against {ahead}"
