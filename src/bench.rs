@@ -307,6 +307,19 @@ struct PolicyBench {
     infer_b16_img_per_s: f64,
     infer_b50_img_per_s: f64,
     fisher_80_s: f64,
+    /// Floating-point operations of one image's training step (its products:
+    /// `lanekeep_policy::roofline::step_flops`).
+    train_flop_per_image: f64,
+    /// This CPU's float32 FMA peak on the pool's threads at once, GFLOP/s (none without
+    /// AVX2 and FMA).
+    fma_peak_gflop_per_s: Option<f64>,
+    /// The same on one thread.
+    fma_peak_gflop_per_s_one_thread: Option<f64>,
+    /// `train_img_per_s` times the step's arithmetic over the peak: how close training
+    /// is to what any float32 kernel doing this arithmetic could reach here.
+    train_fraction_of_peak: Option<f64>,
+    /// `train_img_per_s_one_thread` over the one-thread peak.
+    train_fraction_of_peak_one_thread: Option<f64>,
 }
 
 /// Median seconds of `repeat` trainings of `data` by a fresh network in each of `lanes`
@@ -476,6 +489,13 @@ pub fn policy(args: &PolicyBenchArgs) -> Result<()> {
             FisherKind::Output,
         )?;
         let fisher_s = t0.elapsed().as_secs_f64();
+        let flop = lanekeep_policy::roofline::step_flops(net.architecture());
+        let peak = lanekeep_policy::roofline::fma_peak_gflops();
+        let peak_one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()?
+            .install(lanekeep_policy::roofline::fma_peak_gflops);
+        let fraction = |rate: f64, peak: Option<f64>| peak.map(|p| rate * flop / (p * 1e9));
         let report = PolicyBench {
             threads,
             repeats: args.repeat.max(1),
@@ -489,6 +509,11 @@ pub fn policy(args: &PolicyBenchArgs) -> Result<()> {
             infer_b16_img_per_s: median(b16),
             infer_b50_img_per_s: median(b50),
             fisher_80_s: fisher_s,
+            train_flop_per_image: flop,
+            fma_peak_gflop_per_s: peak,
+            fma_peak_gflop_per_s_one_thread: peak_one,
+            train_fraction_of_peak: fraction(train_rate, peak),
+            train_fraction_of_peak_one_thread: fraction(one_thread, peak_one),
         };
         if args.json {
             return crate::output::print_out(&format!(
@@ -496,6 +521,16 @@ pub fn policy(args: &PolicyBenchArgs) -> Result<()> {
                 serde_json::to_string_pretty(&report)?
             ));
         }
+        let roofline = match (report.fma_peak_gflop_per_s, report.train_fraction_of_peak) {
+            (Some(peak), Some(f)) => format!(
+                "training at {:.0} % of this CPU's FMA peak ({peak:.1} GFLOP/s on {threads} \
+                 thread(s); {:.1} MFLOP per image: at most {:.0} images/s)\n",
+                100.0 * f,
+                flop / 1e6,
+                peak * 1e9 / flop
+            ),
+            _ => "no FMA peak: this CPU has no AVX2 and FMA\n".to_string(),
+        };
         crate::output::print_out(&format!(
             "PilotNet ({} parameters), {threads} thread(s), medians of {} repeats\n\
              training, batch 50:   {:>8.1} images/s ({:.0} ms per step)\n\
@@ -505,7 +540,8 @@ pub fn policy(args: &PolicyBenchArgs) -> Result<()> {
              inference, batch 1:   {:>8.2} ms\n\
              inference, batch 16:  {:>8.0} images/s\n\
              inference, batch 50:  {:>8.0} images/s\n\
-             Fisher, 80 examples:  {:>8.2} s\n",
+             Fisher, 80 examples:  {:>8.2} s\n\
+             {roofline}",
             report.parameters,
             report.repeats,
             report.train_img_per_s,

@@ -24,6 +24,8 @@
 //! - [`ewc`]: EWC with per-task anchors and online EWC; output and empirical Fishers.
 //! - [`rehearsal`]: reservoir (Vitter's algorithm R) and FIFO buffers.
 //! - [`checkpoint`]: safetensors weights plus JSON metadata, EWC anchors included.
+//! - [`roofline`]: one image's training arithmetic and this CPU's FMA peak, which
+//!   bound the training throughput (`lanekeep bench policy`).
 
 pub mod adam;
 pub mod checkpoint;
@@ -37,6 +39,7 @@ pub mod kernels;
 pub mod model;
 pub mod ops;
 pub mod rehearsal;
+pub mod roofline;
 mod scratch;
 pub mod step;
 pub mod train;
