@@ -599,6 +599,17 @@ struct LoopBench {
     /// decision (what the experiment's evaluation does).
     median_wall_s_batched: f64,
     real_time_factor_batched: f64,
+    /// Where a decision's thread time goes in the (unbatched) round: inside the
+    /// network's batch-1 call, and outside it (camera, physics, expert, waiting for a
+    /// worker), each summed over the round's threads per decision (medians of repeats).
+    infer_ms_per_decision: f64,
+    rest_ms_per_decision: f64,
+    /// One frame's inference arithmetic (`lanekeep_policy::roofline::forward_flops`).
+    infer_flop_per_frame: f64,
+    /// The FMA peak of one thread (a batch-1 call runs on its worker's thread), and the
+    /// share of it that inference reaches inside the round; absent without AVX2 and FMA.
+    fma_peak_gflop_per_s_one_thread: Option<f64>,
+    infer_fraction_of_peak: Option<f64>,
     adapter: String,
 }
 
@@ -626,24 +637,27 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
     let jobs: Vec<(usize, u32)> = (0..tracks.len())
         .flat_map(|t| (1..=args.runs).map(move |r| (t, r)))
         .collect();
-    let round = || -> Result<(f64, u64, f64)> {
+    // Simulated seconds, decisions, wall seconds, seconds inside the network.
+    let round = || -> Result<(f64, u64, f64, f64)> {
         let t0 = Instant::now();
-        let out: Vec<(f64, u64)> = jobs
+        let out: Vec<(f64, u64, f64)> = jobs
             .par_iter()
             .map(|&(t, r)| {
                 let nt = &tracks[t];
                 let s = seed::run_seed(seed::THESIS_SEED, &nt.stem, r);
                 let mut expert = PurePursuit::default();
-                let mut decisions = 0u64;
+                let (mut decisions, mut infer_s) = (0u64, 0.0f64);
                 let rec = with_renderer(&nt.track, &cam, backend, |renderer| {
                     drive_with_camera(&nt.track, &cfg, s, renderer, |obs, input| {
                         decisions += 1;
+                        let t_infer = Instant::now();
                         let p = f64::from(net.predict(&input.rgb)?[0]);
+                        infer_s += t_infer.elapsed().as_secs_f64();
                         let e = expert.command(obs);
                         Ok(Some(if args.policy_steers { p } else { e }))
                     })
                 })?;
-                Ok((rec.duration_s, decisions))
+                Ok((rec.duration_s, decisions, infer_s))
             })
             .collect::<Result<_, lanekeep_imitation::ImitationError>>()?;
         let wall = t0.elapsed().as_secs_f64();
@@ -651,6 +665,7 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
             out.iter().map(|o| o.0).sum(),
             out.iter().map(|o| o.1).sum(),
             wall,
+            out.iter().map(|o| o.2).sum(),
         ))
     };
     // The same runs in lockstep, the network seeing every running car's frame at once.
@@ -700,6 +715,19 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
     })?;
     let (simulated, decisions) = (measured[0].0, measured[0].1);
     let wall = median(measured.iter().map(|m| m.2).collect());
+    let per_decision = |s: f64| s * 1e3 / decisions as f64;
+    let infer_ms = median(measured.iter().map(|m| per_decision(m.3)).collect());
+    let rest_ms = median(
+        measured
+            .iter()
+            .map(|m| per_decision(m.2 * threads as f64 - m.3))
+            .collect(),
+    );
+    let flop = lanekeep_policy::roofline::forward_flops(net.architecture());
+    let peak_one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()?
+        .install(lanekeep_policy::roofline::fma_peak_gflops);
     let report = LoopBench {
         threads,
         repeats: measured.len(),
@@ -711,6 +739,11 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
         ms_per_decision: wall * 1e3 * threads as f64 / decisions as f64,
         median_wall_s_batched: median(measured_batched.clone()),
         real_time_factor_batched: simulated / median(measured_batched),
+        infer_ms_per_decision: infer_ms,
+        rest_ms_per_decision: rest_ms,
+        infer_flop_per_frame: flop,
+        fma_peak_gflop_per_s_one_thread: peak_one,
+        infer_fraction_of_peak: peak_one.map(|p| flop / (infer_ms * 1e-3) / (p * 1e9)),
         adapter,
     };
     if args.json {
@@ -720,7 +753,9 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
         "evaluation round: {} runs, {:.0} s of driving, {} decisions, {threads} thread(s), {}\n\
          median wall time of {} repeats: {:.2} s = {:.0}x real time \
          ({:.2} ms of one thread per decision: render + CNN + physics)\n\
-         in lockstep, one batch per decision: {:.2} s = {:.0}x real time\n",
+         in lockstep, one batch per decision: {:.2} s = {:.0}x real time\n\
+         per decision, summed over threads: {:.2} ms in the network ({:.1} MFLOP{}), \
+         {:.2} ms outside it (camera, physics, expert)\n",
         report.runs,
         report.simulated_s,
         report.decisions,
@@ -730,6 +765,15 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
         report.real_time_factor,
         report.ms_per_decision,
         report.median_wall_s_batched,
-        report.real_time_factor_batched
+        report.real_time_factor_batched,
+        report.infer_ms_per_decision,
+        report.infer_flop_per_frame / 1e6,
+        report
+            .infer_fraction_of_peak
+            .map_or(String::new(), |f| format!(
+                ", {:.0} % of one thread's FMA peak",
+                100.0 * f
+            )),
+        report.rest_ms_per_decision
     ))
 }

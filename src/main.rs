@@ -129,7 +129,8 @@ enum BenchCommand {
     /// throughput at batch 16 (PilotNet on the CPU). Reports medians over repeats.
     Policy(bench::PolicyBenchArgs),
     /// The closed loop: real-time factor of one evaluation round (3 tracks x 3 runs, the
-    /// camera rendering and the CNN inferring at every decision, runs in parallel).
+    /// camera rendering and the CNN inferring at every decision, runs in parallel), and
+    /// a decision's time inside the network and outside it.
     Loop(bench::LoopBenchArgs),
 }
 

@@ -24,8 +24,8 @@
 //! - [`ewc`]: EWC with per-task anchors and online EWC; output and empirical Fishers.
 //! - [`rehearsal`]: reservoir (Vitter's algorithm R) and FIFO buffers.
 //! - [`checkpoint`]: safetensors weights plus JSON metadata, EWC anchors included.
-//! - [`roofline`]: one image's training arithmetic and this CPU's FMA peak, which
-//!   bound the training throughput (`lanekeep bench policy`).
+//! - [`roofline`]: one image's training and inference arithmetic and this CPU's FMA
+//!   peak, which bound their throughput (`lanekeep bench policy`, `bench loop`).
 
 pub mod adam;
 pub mod checkpoint;

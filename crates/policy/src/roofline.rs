@@ -2,7 +2,8 @@
 //! step ([`step_flops`]) against the CPU's fused multiply-add peak, measured on the
 //! threads of the caller's pool at once ([`fma_peak_gflops`]). Their ratio bounds the
 //! training throughput that any float32 kernel can reach here without doing less
-//! arithmetic (so without changing the numerics), whatever the framework.
+//! arithmetic (so without changing the numerics), whatever the framework; the same
+//! for inference with one image's forward products ([`forward_flops`]).
 
 use crate::kernels::ConvShape;
 use crate::model::{Architecture, INPUT_C, INPUT_H, INPUT_W};
@@ -38,6 +39,33 @@ pub fn step_flops(arch: &Architecture) -> f64 {
     2.0 * macs as f64
 }
 
+/// Floating-point operations (two per multiply-add) of one image's inference: every
+/// layer's forward product, as [`step_flops`] counts them (bias and ELU left out).
+pub fn forward_flops(arch: &Architecture) -> f64 {
+    let (mut h, mut w, mut c) = (INPUT_H, INPUT_W, INPUT_C);
+    let mut macs = 0usize;
+    for spec in &arch.convs {
+        let s = ConvShape {
+            n: 1,
+            h,
+            w,
+            c,
+            k: spec.filters,
+            kh: spec.kernel,
+            kw: spec.kernel,
+            stride: spec.stride,
+        };
+        macs += s.positions() * s.kdim() * s.k;
+        (h, w, c) = (s.oh(), s.ow(), s.k);
+    }
+    let mut fan_in = h * w * c;
+    for &width in arch.hidden.iter().chain(&[1]) {
+        macs += fan_in * width;
+        fan_in = width;
+    }
+    2.0 * macs as f64
+}
+
 /// Independent accumulators of the peak loop: more than an FMA's latency times its
 /// throughput on any x86-64 core with FMA (5 x 2 at most), so the loop is bound by
 /// throughput alone.
@@ -48,7 +76,7 @@ const STEPS: usize = 4_000_000;
 
 /// The float32 FMA peak of the caller's rayon pool, in GFLOP/s: every pool thread runs
 /// register-resident AVX2 FMA chains at the same time (`rayon::broadcast`) (so cores that share their FMA
-/// units, such as hyper-threads, count once), best of five runs. `None` on a CPU
+/// units, such as hyper-threads, count once), best of three runs. `None` on a CPU
 /// without AVX2 and FMA, where the kernels of this crate do not run either.
 pub fn fma_peak_gflops() -> Option<f64> {
     if !crate::direct::cpu_has_avx2_fma() {
@@ -156,7 +184,7 @@ mod tests {
     }
 
     #[test]
-    fn pilotnets_step_is_the_products_counted_by_hand() {
+    fn pilotnets_step_and_inference_are_the_products_counted_by_hand() {
         // Forward multiply-adds per image: conv1 3,038 positions x 75 x 24, conv2 658 x
         // 600 x 36, conv3 110 x 900 x 48, conv4 60 x 432 x 64; dense 3,840 x 100,
         // 100 x 50, 50 x 10, 10 x 1.
@@ -171,6 +199,12 @@ mod tests {
         let macs = 3 * convs.iter().sum::<usize>() - convs[0] + 3 * dense;
         assert_eq!(macs, 73_976_370);
         assert_eq!(step_flops(&Architecture::default()), 2.0 * macs as f64);
+        let forward = convs.iter().sum::<usize>() + dense;
+        assert_eq!(forward, 26_481_590);
+        assert_eq!(
+            forward_flops(&Architecture::default()),
+            2.0 * forward as f64
+        );
     }
 
     #[test]
