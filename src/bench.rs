@@ -596,7 +596,9 @@ struct LoopBench {
     real_time_factor: f64,
     ms_per_decision: f64,
     /// The same round with the runs in lockstep and their frames in one batch per
-    /// decision (what the experiment's evaluation does).
+    /// decision (`lanekeep_imitation::lockstep`; the experiment's evaluation drives one
+    /// run per worker instead, as the unbatched round does, because that is faster on
+    /// the CPU).
     median_wall_s_batched: f64,
     real_time_factor_batched: f64,
     /// Where a decision's thread time goes in the (unbatched) round: inside the

@@ -144,10 +144,21 @@ fn main() {
             "convolutions alone {total:.2} ms; forward + backward step {step:.2} ms through candle, \
              {fused:.2} ms fused (Adam included)"
         );
-        println!(
-            "the rest (dense layers, dropout, loss, candle's graph and gradient sums) {:.2} ms",
-            step - total
-        );
+        // The convolutions are timed apart from the step, so in a noisy window they
+        // can add up to more than the whole step: no difference to print then.
+        let rest = step - total;
+        if rest >= 0.0 {
+            println!(
+                "the rest (dense layers, dropout, loss, candle's graph and gradient sums) \
+                 {rest:.2} ms"
+            );
+        } else {
+            println!(
+                "the rest: not measured (the convolutions timed alone took {:.2} ms more than \
+                 the whole step through candle: a noisy window; run it again)",
+                -rest
+            );
+        }
     });
 }
 
