@@ -602,10 +602,13 @@ struct LoopBench {
     median_wall_s_batched: f64,
     real_time_factor_batched: f64,
     /// Where a decision's thread time goes in the (unbatched) round: inside the
-    /// network's batch-1 call, and outside it (camera, physics, expert, waiting for a
-    /// worker), each summed over the round's threads per decision (medians of repeats).
+    /// network's batch-1 call; in the runs outside it (camera, physics, expert); and
+    /// idle (threads with no run left while the round's last runs finish). Each is
+    /// summed over the round's threads per decision (medians of repeats); the three add
+    /// up to `ms_per_decision`.
     infer_ms_per_decision: f64,
     rest_ms_per_decision: f64,
+    idle_ms_per_decision: f64,
     /// One frame's inference arithmetic (`lanekeep_policy::roofline::forward_flops`).
     infer_flop_per_frame: f64,
     /// The FMA peak of one thread (a batch-1 call runs on its worker's thread), and the
@@ -639,12 +642,14 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
     let jobs: Vec<(usize, u32)> = (0..tracks.len())
         .flat_map(|t| (1..=args.runs).map(move |r| (t, r)))
         .collect();
-    // Simulated seconds, decisions, wall seconds, seconds inside the network.
-    let round = || -> Result<(f64, u64, f64, f64)> {
+    // Simulated seconds, decisions, wall seconds, seconds inside the network, seconds
+    // inside the runs.
+    let round = || -> Result<(f64, u64, f64, f64, f64)> {
         let t0 = Instant::now();
-        let out: Vec<(f64, u64, f64)> = jobs
+        let out: Vec<(f64, u64, f64, f64)> = jobs
             .par_iter()
             .map(|&(t, r)| {
+                let t_run = Instant::now();
                 let nt = &tracks[t];
                 let s = seed::run_seed(seed::THESIS_SEED, &nt.stem, r);
                 let mut expert = PurePursuit::default();
@@ -659,7 +664,12 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
                         Ok(Some(if args.policy_steers { p } else { e }))
                     })
                 })?;
-                Ok((rec.duration_s, decisions, infer_s))
+                Ok((
+                    rec.duration_s,
+                    decisions,
+                    infer_s,
+                    t_run.elapsed().as_secs_f64(),
+                ))
             })
             .collect::<Result<_, lanekeep_imitation::ImitationError>>()?;
         let wall = t0.elapsed().as_secs_f64();
@@ -668,6 +678,7 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
             out.iter().map(|o| o.1).sum(),
             wall,
             out.iter().map(|o| o.2).sum(),
+            out.iter().map(|o| o.3).sum(),
         ))
     };
     // The same runs in lockstep, the network seeing every running car's frame at once.
@@ -719,10 +730,11 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
     let wall = median(measured.iter().map(|m| m.2).collect());
     let per_decision = |s: f64| s * 1e3 / decisions as f64;
     let infer_ms = median(measured.iter().map(|m| per_decision(m.3)).collect());
-    let rest_ms = median(
+    let rest_ms = median(measured.iter().map(|m| per_decision(m.4 - m.3)).collect());
+    let idle_ms = median(
         measured
             .iter()
-            .map(|m| per_decision(m.2 * threads as f64 - m.3))
+            .map(|m| per_decision(m.2 * threads as f64 - m.4))
             .collect(),
     );
     let flop = lanekeep_policy::roofline::forward_flops(net.architecture());
@@ -743,6 +755,7 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
         real_time_factor_batched: simulated / median(measured_batched),
         infer_ms_per_decision: infer_ms,
         rest_ms_per_decision: rest_ms,
+        idle_ms_per_decision: idle_ms,
         infer_flop_per_frame: flop,
         fma_peak_gflop_per_s_one_thread: peak_one,
         infer_fraction_of_peak: peak_one.map(|p| flop / (infer_ms * 1e-3) / (p * 1e9)),
@@ -757,7 +770,8 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
          ({:.2} ms of one thread per decision: render + CNN + physics)\n\
          in lockstep, one batch per decision: {:.2} s = {:.0}x real time\n\
          per decision, summed over threads: {:.2} ms in the network ({:.1} MFLOP{}), \
-         {:.2} ms outside it (camera, physics, expert)\n",
+         {:.2} ms outside it (camera, physics, expert), {:.2} ms idle (runs left \
+         to no thread)\n",
         report.runs,
         report.simulated_s,
         report.decisions,
@@ -776,6 +790,7 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
                 ", {:.0} % of one thread's FMA peak",
                 100.0 * f
             )),
-        report.rest_ms_per_decision
+        report.rest_ms_per_decision,
+        report.idle_ms_per_decision
     ))
 }
