@@ -604,8 +604,8 @@ struct LoopBench {
     /// Where a decision's thread time goes in the (unbatched) round: inside the
     /// network's batch-1 call; in the runs outside it (camera, physics, expert); and
     /// idle (threads with no run left while the round's last runs finish). Each is
-    /// summed over the round's threads per decision (medians of repeats); the three add
-    /// up to `ms_per_decision`.
+    /// summed over the round's threads per decision, the median of repeats (in each
+    /// repeat the three add up to its `ms_per_decision`; their medians nearly do).
     infer_ms_per_decision: f64,
     rest_ms_per_decision: f64,
     idle_ms_per_decision: f64,
@@ -770,8 +770,8 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
          ({:.2} ms of one thread per decision: render + CNN + physics)\n\
          in lockstep, one batch per decision: {:.2} s = {:.0}x real time\n\
          per decision, summed over threads: {:.2} ms in the network ({:.1} MFLOP{}), \
-         {:.2} ms outside it (camera, physics, expert), {:.2} ms idle (runs left \
-         to no thread)\n",
+         {:.2} ms outside it (camera, physics, expert), {:.2} ms idle (threads \
+         with no run left)\n",
         report.runs,
         report.simulated_s,
         report.decisions,

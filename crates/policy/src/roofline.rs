@@ -8,42 +8,11 @@
 use crate::kernels::ConvShape;
 use crate::model::{Architecture, INPUT_C, INPUT_H, INPUT_W};
 
-/// Floating-point operations (two per multiply-add) of one image's training step as
-/// [`crate::step`] computes it: every layer's forward product, its weight gradient and
-/// its input gradient, except the first convolution's (nothing needs it). Only the
-/// products: bias, ELU, dropout, loss and Adam are elementwise and add well under 1 %
-/// for PilotNet.
-pub fn step_flops(arch: &Architecture) -> f64 {
+/// Each layer's forward multiply-adds for one image: the convolutions', then the dense
+/// layers' (the output layer last).
+fn forward_macs(arch: &Architecture) -> (Vec<usize>, Vec<usize>) {
     let (mut h, mut w, mut c) = (INPUT_H, INPUT_W, INPUT_C);
-    let mut macs = 0usize;
-    for (l, spec) in arch.convs.iter().enumerate() {
-        let s = ConvShape {
-            n: 1,
-            h,
-            w,
-            c,
-            k: spec.filters,
-            kh: spec.kernel,
-            kw: spec.kernel,
-            stride: spec.stride,
-        };
-        let product = s.positions() * s.kdim() * s.k;
-        macs += product * if l == 0 { 2 } else { 3 };
-        (h, w, c) = (s.oh(), s.ow(), s.k);
-    }
-    let mut fan_in = h * w * c;
-    for &width in arch.hidden.iter().chain(&[1]) {
-        macs += 3 * fan_in * width;
-        fan_in = width;
-    }
-    2.0 * macs as f64
-}
-
-/// Floating-point operations (two per multiply-add) of one image's inference: every
-/// layer's forward product, as [`step_flops`] counts them (bias and ELU left out).
-pub fn forward_flops(arch: &Architecture) -> f64 {
-    let (mut h, mut w, mut c) = (INPUT_H, INPUT_W, INPUT_C);
-    let mut macs = 0usize;
+    let mut convs = Vec::with_capacity(arch.convs.len());
     for spec in &arch.convs {
         let s = ConvShape {
             n: 1,
@@ -55,15 +24,39 @@ pub fn forward_flops(arch: &Architecture) -> f64 {
             kw: spec.kernel,
             stride: spec.stride,
         };
-        macs += s.positions() * s.kdim() * s.k;
+        convs.push(s.positions() * s.kdim() * s.k);
         (h, w, c) = (s.oh(), s.ow(), s.k);
     }
     let mut fan_in = h * w * c;
+    let mut dense = Vec::with_capacity(arch.hidden.len() + 1);
     for &width in arch.hidden.iter().chain(&[1]) {
-        macs += fan_in * width;
+        dense.push(fan_in * width);
         fan_in = width;
     }
+    (convs, dense)
+}
+
+/// Floating-point operations (two per multiply-add) of one image's training step as
+/// [`crate::step`] computes it: every layer's forward product, its weight gradient and
+/// its input gradient, except the first convolution's (nothing needs it). Only the
+/// products: bias, ELU, dropout, loss and Adam are elementwise and add well under 1 %
+/// for PilotNet.
+pub fn step_flops(arch: &Architecture) -> f64 {
+    let (convs, dense) = forward_macs(arch);
+    let macs: usize = convs
+        .iter()
+        .enumerate()
+        .map(|(l, m)| m * if l == 0 { 2 } else { 3 })
+        .chain(dense.iter().map(|m| 3 * m))
+        .sum();
     2.0 * macs as f64
+}
+
+/// Floating-point operations (two per multiply-add) of one image's inference: every
+/// layer's forward product, as [`step_flops`] counts them (bias and ELU left out).
+pub fn forward_flops(arch: &Architecture) -> f64 {
+    let (convs, dense) = forward_macs(arch);
+    2.0 * convs.iter().chain(&dense).sum::<usize>() as f64
 }
 
 /// Independent accumulators of the peak loop: more than an FMA's latency times its
