@@ -15,7 +15,7 @@ use rayon::prelude::*;
 
 use crate::error::{PolicyError, Result};
 use crate::kernels::{ConvShape, ForwardFilters, conv_forward_image, linear_forward_then_bias};
-use crate::model::{FRAME_BYTES, INPUT_C, INPUT_H, INPUT_W, PilotNet};
+use crate::model::{FRAME_BYTES, PilotNet};
 
 /// One thread's buffers, grown to the largest network it has run.
 #[derive(Default)]
@@ -75,22 +75,8 @@ pub(crate) fn predict_cpu(net: &PilotNet, frames: &[u8]) -> Result<Vec<f32>> {
         .zip(&names)
         .map(|(g, n)| values(g, n))
         .collect::<Result<_>>()?;
-    let mut shapes = Vec::with_capacity(arch.convs.len());
-    let (mut h, mut w, mut c) = (INPUT_H, INPUT_W, INPUT_C);
-    for spec in &arch.convs {
-        let s = ConvShape {
-            n: 1,
-            h,
-            w,
-            c,
-            k: spec.filters,
-            kh: spec.kernel,
-            kw: spec.kernel,
-            stride: spec.stride,
-        };
-        (h, w, c) = (s.oh(), s.ow(), s.k);
-        shapes.push(s);
-    }
+    let shapes = arch.conv_shapes(1);
+    let (h, w, c) = arch.conv_output();
     let features = h * w * c;
     // Once per call: the direct kernel's filters are a transposed copy, shared by the
     // call's frames (which the plan weighs).

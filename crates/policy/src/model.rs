@@ -115,6 +115,29 @@ pub mod limits {
 }
 
 impl Architecture {
+    /// The convolutions' shapes for a batch of `n` images, each layer's input the
+    /// output of the one before it (the first's the camera input).
+    pub fn conv_shapes(&self, n: usize) -> Vec<crate::kernels::ConvShape> {
+        let (mut h, mut w, mut c) = (INPUT_H, INPUT_W, INPUT_C);
+        self.convs
+            .iter()
+            .map(|spec| {
+                let s = crate::kernels::ConvShape {
+                    n,
+                    h,
+                    w,
+                    c,
+                    k: spec.filters,
+                    kh: spec.kernel,
+                    kw: spec.kernel,
+                    stride: spec.stride,
+                };
+                (h, w, c) = (s.oh(), s.ow(), s.k);
+                s
+            })
+            .collect()
+    }
+
     /// Checks every size against [`limits`] and that each convolution fits the image
     /// left by the ones before it; errors name the field (`convs[2].kernel`) and the limit.
     pub fn validate(&self) -> Result<()> {

@@ -5,28 +5,17 @@
 //! arithmetic (so without changing the numerics), whatever the framework; the same
 //! for inference with one image's forward products ([`forward_flops`]).
 
-use crate::kernels::ConvShape;
-use crate::model::{Architecture, INPUT_C, INPUT_H, INPUT_W};
+use crate::model::Architecture;
 
 /// Each layer's forward multiply-adds for one image: the convolutions', then the dense
 /// layers' (the output layer last).
 fn forward_macs(arch: &Architecture) -> (Vec<usize>, Vec<usize>) {
-    let (mut h, mut w, mut c) = (INPUT_H, INPUT_W, INPUT_C);
-    let mut convs = Vec::with_capacity(arch.convs.len());
-    for spec in &arch.convs {
-        let s = ConvShape {
-            n: 1,
-            h,
-            w,
-            c,
-            k: spec.filters,
-            kh: spec.kernel,
-            kw: spec.kernel,
-            stride: spec.stride,
-        };
-        convs.push(s.positions() * s.kdim() * s.k);
-        (h, w, c) = (s.oh(), s.ow(), s.k);
-    }
+    let shapes = arch.conv_shapes(1);
+    let convs: Vec<usize> = shapes
+        .iter()
+        .map(|s| s.positions() * s.kdim() * s.k)
+        .collect();
+    let (h, w, c) = arch.conv_output();
     let mut fan_in = h * w * c;
     let mut dense = Vec::with_capacity(arch.hidden.len() + 1);
     for &width in arch.hidden.iter().chain(&[1]) {
