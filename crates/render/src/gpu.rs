@@ -8,6 +8,7 @@ use wgpu::util::DeviceExt;
 use crate::camera::{CameraConfig, CameraPose, Mat4};
 use crate::error::{RenderError, Result};
 use crate::frustum::Frustum;
+use crate::order::{REVERSED_CLEAR_DEPTH, reverse_triangles, reversed_range};
 use crate::preprocess::{Image, box_downsample};
 use crate::scene::{SKY, Scene, SceneConfig, Vertex, build_scene, sun_direction};
 
@@ -46,16 +47,19 @@ impl Backend {
     }
 }
 
-/// Which scene chunks a render draws. Both give the same pixels, bit for bit.
+/// Which scene chunks a render draws, and in which order. Both give the same pixels, bit
+/// for bit.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Drawing {
-    /// Every chunk ahead of the camera within its far distance: a half-disc, about three
-    /// times the horizontal field of view. The renderer as it was, kept to test and
-    /// measure the default against.
+    /// Every chunk ahead of the camera within its far distance (a half-disc, about three
+    /// times the horizontal field of view), in build order with the depth test `Less`.
+    /// The renderer as it was, kept to test and measure the default against.
     AllAhead,
     /// Of those, only the runs of triangles that reach into the view volume (see
     /// [`crate::scene::Group`]): a triangle wholly outside it would be clipped away, so
-    /// the rasterizer need not transform, clip and bin it.
+    /// the rasterizer need not transform, clip and bin it. Drawn last triangle first, so
+    /// that the depth test rejects the ground beneath the road before it is shaded (see
+    /// [`crate::order`]).
     #[default]
     Culled,
 }
@@ -89,34 +93,40 @@ struct Target {
 pub struct Renderer {
     device: wgpu::Device,
     queue: wgpu::Queue,
-    pipeline: wgpu::RenderPipeline,
+    /// Depth test `Less`, for the build order ([`Drawing::AllAhead`]).
+    pipeline_in_order: wgpu::RenderPipeline,
+    /// Depth test `LessEqual`, for the reversed order ([`Drawing::Culled`]).
+    pipeline_reversed: wgpu::RenderPipeline,
     bind_layout: wgpu::BindGroupLayout,
     uniforms: wgpu::Buffer,
     uniform_slots: u64,
     bind_group: wgpu::BindGroup,
     vertices: wgpu::Buffer,
     indices: wgpu::Buffer,
+    /// The triangles of `indices` in reverse order ([`crate::order::reverse_triangles`]).
+    indices_reversed: wgpu::Buffer,
+    /// Length of either index list.
+    index_count: u32,
     scene_chunks: Scene,
     targets: HashMap<(u32, u32), Target>,
     camera: CameraConfig,
     scene: SceneConfig,
     adapter: String,
-    triangles: usize,
     track_source: std::path::PathBuf,
     drawing: Drawing,
     drawn_triangles: usize,
 }
 
-struct Built {
+/// A track's scene on the device.
+struct Uploaded {
+    vertices: wgpu::Buffer,
+    indices: wgpu::Buffer,
+    indices_reversed: wgpu::Buffer,
+    index_count: u32,
     scene: Scene,
-    triangles: usize,
 }
 
-fn upload_scene(
-    device: &wgpu::Device,
-    track: &Track,
-    cfg: &SceneConfig,
-) -> (wgpu::Buffer, wgpu::Buffer, Built) {
+fn upload_scene(device: &wgpu::Device, track: &Track, cfg: &SceneConfig) -> Uploaded {
     let mut scene = build_scene(track, cfg);
     let mesh = std::mem::take(&mut scene.mesh);
     let vertices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -124,13 +134,20 @@ fn upload_scene(
         contents: bytemuck::cast_slice(&mesh.vertices),
         usage: wgpu::BufferUsages::VERTEX,
     });
-    let indices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-        label: Some("indices"),
-        contents: bytemuck::cast_slice(&mesh.indices),
-        usage: wgpu::BufferUsages::INDEX,
-    });
-    let triangles = mesh.indices.len() / 3;
-    (vertices, indices, Built { scene, triangles })
+    let index_buffer = |label, indices: &[u32]| {
+        device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(label),
+            contents: bytemuck::cast_slice(indices),
+            usage: wgpu::BufferUsages::INDEX,
+        })
+    };
+    Uploaded {
+        vertices,
+        indices: index_buffer("indices", &mesh.indices),
+        indices_reversed: index_buffer("indices reversed", &reverse_triangles(&mesh.indices)),
+        index_count: mesh.indices.len() as u32,
+        scene,
+    }
 }
 
 const INSTALL_HINT: &str = "no graphics adapter found. On a machine without a GPU install Mesa's software \
@@ -232,65 +249,71 @@ impl Renderer {
         });
         let attributes =
             wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x3, 3 => Float32];
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("scene"),
-            layout: Some(&layout),
-            vertex: wgpu::VertexState {
-                module: &shader,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[Some(wgpu::VertexBufferLayout {
-                    array_stride: std::mem::size_of::<Vertex>() as u64,
-                    step_mode: wgpu::VertexStepMode::Vertex,
-                    attributes: &attributes,
-                })],
-            },
-            primitive: wgpu::PrimitiveState {
-                topology: wgpu::PrimitiveTopology::TriangleList,
-                cull_mode: None,
-                ..Default::default()
-            },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Less),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &shader,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: COLOR_FORMAT,
-                    blend: None,
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        let pipeline = |depth_compare| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("scene"),
+                layout: Some(&layout),
+                vertex: wgpu::VertexState {
+                    module: &shader,
+                    entry_point: Some("vs_main"),
+                    compilation_options: Default::default(),
+                    buffers: &[Some(wgpu::VertexBufferLayout {
+                        array_stride: std::mem::size_of::<Vertex>() as u64,
+                        step_mode: wgpu::VertexStepMode::Vertex,
+                        attributes: &attributes,
+                    })],
+                },
+                primitive: wgpu::PrimitiveState {
+                    topology: wgpu::PrimitiveTopology::TriangleList,
+                    cull_mode: None,
+                    ..Default::default()
+                },
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH_FORMAT,
+                    depth_write_enabled: Some(true),
+                    depth_compare: Some(depth_compare),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: Default::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &shader,
+                    entry_point: Some("fs_main"),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: COLOR_FORMAT,
+                        blend: None,
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let pipeline_in_order = pipeline(wgpu::CompareFunction::Less);
+        let pipeline_reversed = pipeline(wgpu::CompareFunction::LessEqual);
 
-        let (vertices, indices, built) = upload_scene(&device, track, scene);
+        let up = upload_scene(&device, track, scene);
         let (uniforms, bind_group) = Self::make_uniforms(&device, &bind_layout, 1);
         Ok(Self {
             device,
             queue,
-            pipeline,
+            pipeline_in_order,
+            pipeline_reversed,
             bind_layout,
             uniforms,
             uniform_slots: 1,
             bind_group,
-            vertices,
-            indices,
-            scene_chunks: built.scene,
+            vertices: up.vertices,
+            indices: up.indices,
+            indices_reversed: up.indices_reversed,
+            index_count: up.index_count,
+            scene_chunks: up.scene,
             track_source: track.source().to_path_buf(),
             targets: HashMap::new(),
             camera: *camera,
             scene: *scene,
             adapter: adapter_name,
-            triangles: built.triangles,
             drawing: Drawing::default(),
             drawn_triangles: 0,
         })
@@ -299,11 +322,12 @@ impl Renderer {
     /// Replaces the scene with `track`'s, keeping the device, pipeline and render
     /// targets (much cheaper than a new renderer when one worker drives several tracks).
     pub fn load_track(&mut self, track: &Track) {
-        let (v, i, built) = upload_scene(&self.device, track, &self.scene);
-        self.vertices = v;
-        self.indices = i;
-        self.triangles = built.triangles;
-        self.scene_chunks = built.scene;
+        let up = upload_scene(&self.device, track, &self.scene);
+        self.vertices = up.vertices;
+        self.indices = up.indices;
+        self.indices_reversed = up.indices_reversed;
+        self.index_count = up.index_count;
+        self.scene_chunks = up.scene;
         self.track_source = track.source().to_path_buf();
     }
 
@@ -345,7 +369,7 @@ impl Renderer {
 
     /// Triangles in the scene.
     pub fn triangles(&self) -> usize {
-        self.triangles
+        self.index_count as usize / 3
     }
 
     /// What later renders draw (the images are the same either way).
@@ -472,6 +496,16 @@ impl Renderer {
         let far = self.camera.far_m;
         self.target(w, h * n);
         let t = &self.targets[&(w, h * n)];
+        let reversed = self.drawing == Drawing::Culled;
+        let (pipeline, indices, clear_depth) = if reversed {
+            (
+                &self.pipeline_reversed,
+                &self.indices_reversed,
+                REVERSED_CLEAR_DEPTH,
+            )
+        } else {
+            (&self.pipeline_in_order, &self.indices, 1.0)
+        };
         let mut enc = self.device.create_command_encoder(&Default::default());
         {
             let sky = wgpu::Color {
@@ -494,7 +528,7 @@ impl Renderer {
                 depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                     view: &t.depth_view,
                     depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
+                        load: wgpu::LoadOp::Clear(clear_depth),
                         store: wgpu::StoreOp::Discard,
                     }),
                     stencil_ops: None,
@@ -505,9 +539,9 @@ impl Renderer {
             });
             let mut ranges = Vec::new();
             let mut drawn = 0;
-            pass.set_pipeline(&self.pipeline);
+            pass.set_pipeline(pipeline);
             pass.set_vertex_buffer(0, self.vertices.slice(..));
-            pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
+            pass.set_index_buffer(indices.slice(..), wgpu::IndexFormat::Uint32);
             for i in 0..n {
                 pass.set_viewport(0.0, (i * h) as f32, w as f32, h as f32, 0.0, 1.0);
                 pass.set_scissor_rect(0, i * h, w, h);
@@ -520,9 +554,15 @@ impl Renderer {
                 let view = frustums[i as usize].as_ref();
                 self.scene_chunks
                     .draws(pose.eye, pose.forward, far, view, &mut ranges);
-                for r in ranges.drain(..) {
-                    drawn += r.len() / 3;
-                    pass.draw_indexed(r, 0, 0..1);
+                drawn += ranges.iter().map(|r| r.len() / 3).sum::<usize>();
+                if reversed {
+                    for r in ranges.drain(..).rev() {
+                        pass.draw_indexed(reversed_range(&r, self.index_count), 0, 0..1);
+                    }
+                } else {
+                    for r in ranges.drain(..) {
+                        pass.draw_indexed(r, 0, 0..1);
+                    }
                 }
             }
             self.drawn_triangles = drawn;

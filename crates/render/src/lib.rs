@@ -18,6 +18,7 @@ pub mod camera;
 pub mod error;
 pub mod frustum;
 mod gpu;
+pub mod order;
 pub mod preprocess;
 pub mod scene;
 

@@ -234,7 +234,10 @@ fn poses_along(t: &Track, cam: &CameraConfig, n: usize) -> Vec<CameraPose> {
 }
 
 #[test]
-fn culled_drawing_draws_fewer_triangles_and_the_same_pixels() {
+fn culled_reversed_drawing_draws_fewer_triangles_and_the_same_pixels() {
+    // Drawing::Culled also draws in reverse order with the depth test `LessEqual`
+    // (crate::order), against AllAhead's build order with `Less`: the same surface must
+    // win every pixel, ties between coplanar triangles and the far plane included.
     let tracks = [
         fixture("short_sharp"),
         Track::load(repo().join("tracks/train1.toml")).unwrap(),
@@ -245,7 +248,8 @@ fn culled_drawing_draws_fewer_triangles_and_the_same_pixels() {
         let cam = *r.camera();
         let poses = poses_along(t, &cam, 120);
 
-        // What the view volume skips is never seen: every image is the same, bit for bit.
+        // What the view volume skips is never seen, and the order does not change which
+        // fragment wins: every image is the same, bit for bit.
         let mut render = |drawing: Drawing| {
             r.set_drawing(drawing);
             let mut triangles = 0;
