@@ -713,3 +713,145 @@ fn a_resume_while_the_run_goes_on_is_refused_and_a_killed_runs_lock_is_no_obstac
     assert!(out2.join("report/summary.md").is_file());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `lanekeep bench ... --json` on a small workload: its JSON, parsed.
+fn bench_json(args: &[&str]) -> serde_json::Value {
+    let stdout = ok(args);
+    serde_json::from_str(&stdout).unwrap_or_else(|e| panic!("{args:?}: {e}\n{stdout}"))
+}
+
+fn positive(v: &serde_json::Value, key: &str) -> f64 {
+    let x = v[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{key} is missing or not a number: {v}"));
+    assert!(x.is_finite() && x > 0.0, "{key} = {x}");
+    x
+}
+
+fn close(a: f64, b: f64, what: &str) {
+    assert!(
+        (a - b).abs() <= 1e-9 * a.abs().max(b.abs()),
+        "{what}: {a} != {b}"
+    );
+}
+
+#[test]
+fn bench_json_reports_every_documented_field_consistently() {
+    // The fields that notes, the README and scripts compare across machines and binaries.
+    let p = bench_json(&[
+        "bench",
+        "policy",
+        "--steps",
+        "1",
+        "--repeat",
+        "1",
+        "--threads",
+        "2",
+        "--json",
+    ]);
+    assert_eq!(p["threads"], 2);
+    assert_eq!(p["parameters"], 484_091);
+    for key in [
+        "train_img_per_s",
+        "train_img_per_s_experiment",
+        "train_img_per_s_one_thread",
+        "train_img_per_s_two_lanes",
+        "infer_b1_ms",
+        "infer_b16_img_per_s",
+        "infer_b50_img_per_s",
+        "fisher_80_s",
+    ] {
+        positive(&p, key);
+    }
+    close(
+        positive(&p, "train_step_ms"),
+        50e3 / positive(&p, "train_img_per_s"),
+        "train_step_ms",
+    );
+    // `lanekeep_policy::roofline::step_flops` of PilotNet.
+    assert_eq!(p["train_flop_per_image"], 147_952_740.0);
+    // The peak is measured only where AVX2 and FMA are (CI's machines have them); where
+    // it is, the fractions are the rates times the arithmetic over it.
+    if let Some(peak) = p["fma_peak_gflop_per_s"].as_f64() {
+        let one = positive(&p, "fma_peak_gflop_per_s_one_thread");
+        let flop = 147_952_740.0;
+        close(
+            positive(&p, "train_fraction_of_peak"),
+            positive(&p, "train_img_per_s") * flop / (peak * 1e9),
+            "train_fraction_of_peak",
+        );
+        close(
+            positive(&p, "train_fraction_of_peak_one_thread"),
+            positive(&p, "train_img_per_s_one_thread") * flop / (one * 1e9),
+            "train_fraction_of_peak_one_thread",
+        );
+    } else {
+        assert!(p["train_fraction_of_peak"].is_null(), "{p}");
+    }
+
+    let l = bench_json(&[
+        "bench",
+        "loop",
+        "--track",
+        "tests/fixtures/short_straight.toml",
+        "--track",
+        "tests/fixtures/short_curves.toml",
+        "--runs",
+        "1",
+        "--repeat",
+        "1",
+        "--threads",
+        "2",
+        "--json",
+    ]);
+    assert_eq!(l["threads"], 2);
+    assert_eq!(l["runs"], 2);
+    let decisions = positive(&l, "decisions");
+    let wall = positive(&l, "median_wall_s");
+    let simulated = positive(&l, "simulated_s");
+    close(
+        positive(&l, "real_time_factor"),
+        simulated / wall,
+        "real_time_factor",
+    );
+    close(
+        positive(&l, "real_time_factor_batched"),
+        simulated / positive(&l, "median_wall_s_batched"),
+        "real_time_factor_batched",
+    );
+    let per_decision = positive(&l, "ms_per_decision");
+    close(
+        per_decision,
+        wall * 1e3 * 2.0 / decisions,
+        "ms_per_decision",
+    );
+    // With one repeat the three parts of a decision's thread time add up to it.
+    let parts = positive(&l, "infer_ms_per_decision")
+        + positive(&l, "rest_ms_per_decision")
+        + l["idle_ms_per_decision"].as_f64().unwrap();
+    assert!(
+        (parts - per_decision).abs() < 1e-6 * per_decision,
+        "{parts} != {per_decision}"
+    );
+    assert_eq!(l["infer_flop_per_frame"], 52_963_180.0);
+    assert!(!l["adapter"].as_str().unwrap_or_default().is_empty(), "{l}");
+
+    let r = bench_json(&[
+        "bench",
+        "render",
+        "--track",
+        "tests/fixtures/short_curves.toml",
+        "--frames",
+        "16",
+        "--repeat",
+        "1",
+        "--batch",
+        "4",
+        "--json",
+    ]);
+    assert_eq!(r["batch"], 4);
+    for key in ["input_single_fps", "input_batched_fps", "full_frame_fps"] {
+        positive(&r, key);
+    }
+    positive(&r, "triangles");
+}
