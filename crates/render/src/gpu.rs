@@ -319,7 +319,7 @@ impl Renderer {
         })
     }
 
-    /// Replaces the scene with `track`'s, keeping the device, pipeline and render
+    /// Replaces the scene with `track`'s, keeping the device, pipelines and render
     /// targets (much cheaper than a new renderer when one worker drives several tracks).
     pub fn load_track(&mut self, track: &Track) {
         let up = upload_scene(&self.device, track, &self.scene);
