@@ -26,7 +26,7 @@ use crate::kernels::{
     ConvScratch, ConvShape, conv_backward_into, conv_forward_into, elu_backward_in_place,
     elu_in_place, flat_backward_len, linear_backward_into, linear_forward_into,
 };
-use crate::model::{FRAME_BYTES, INPUT_C, INPUT_H, INPUT_W, PilotNet};
+use crate::model::{Architecture, FRAME_BYTES, PilotNet};
 
 /// The losses of one step, each the mean over the batch (as f32, as candle's were).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -49,9 +49,8 @@ struct FlatAnchor {
 /// training run on the CPU. [`FusedTrainer::write_back`] copies the parameters into the
 /// network (before validation, and at the end).
 pub struct FusedTrainer {
-    /// (filters, kernel, stride) of each convolution.
-    convs: Vec<(usize, usize, usize)>,
-    hidden: Vec<usize>,
+    /// The network's layers ([`Architecture::conv_shapes`], the hidden widths).
+    arch: Architecture,
     features: usize,
     theta: Vec<Vec<f32>>,
     grads: Vec<Vec<f32>>,
@@ -129,16 +128,10 @@ impl FusedTrainer {
             }
         }
         let arch = net.architecture();
-        let convs = arch
-            .convs
-            .iter()
-            .map(|c| (c.filters, c.kernel, c.stride))
-            .collect();
         let (h, w, c) = arch.conv_output();
         let lens: Vec<usize> = theta.iter().map(Vec::len).collect();
         Ok(Some(Self {
-            convs,
-            hidden: arch.hidden.clone(),
+            arch: arch.clone(),
             features: h * w * c,
             grads: lens.iter().map(|&n| vec![0.0; n]).collect(),
             adam: SliceAdam::new(lens, adam),
@@ -158,28 +151,6 @@ impl FusedTrainer {
             dfeat: Vec::new(),
             pred: Vec::new(),
         }))
-    }
-
-    /// The convolutions' shapes for a batch of `n`.
-    fn shapes(&self, n: usize) -> Vec<ConvShape> {
-        let (mut h, mut w, mut c) = (INPUT_H, INPUT_W, INPUT_C);
-        self.convs
-            .iter()
-            .map(|&(k, kernel, stride)| {
-                let s = ConvShape {
-                    n,
-                    h,
-                    w,
-                    c,
-                    k,
-                    kh: kernel,
-                    kw: kernel,
-                    stride,
-                };
-                (h, w, c) = (s.oh(), s.ow(), k);
-                s
-            })
-            .collect()
     }
 
     /// One step on a batch of raw frames and their labels: the gradients of the loss,
@@ -222,7 +193,7 @@ impl FusedTrainer {
                 frames.len()
             )));
         }
-        let shapes = self.shapes(n);
+        let shapes = self.arch.conv_shapes(n);
         self.fit(&shapes);
         self.forward(frames, &shapes, keep, rng);
         let loss = self.losses(labels);
@@ -234,7 +205,7 @@ impl FusedTrainer {
 
     /// Every buffer sized for a batch of these shapes.
     fn fit(&mut self, shapes: &[ConvShape]) {
-        let (n, nconv, nhid) = (shapes[0].n, shapes.len(), self.hidden.len());
+        let (n, nconv, nhid) = (shapes[0].n, shapes.len(), self.arch.hidden.len());
         // Buffers, grown to this batch (the last batch of an epoch may be smaller).
         let fit = |v: &mut Vec<f32>, len: usize| v.resize(len, 0.0);
         fit(&mut self.x, n * FRAME_BYTES);
@@ -253,7 +224,7 @@ impl FusedTrainer {
         ] {
             v.resize_with(nhid, Vec::new);
         }
-        for (i, &width) in self.hidden.iter().enumerate() {
+        for (i, &width) in self.arch.hidden.iter().enumerate() {
             for v in [
                 &mut self.hid[i],
                 &mut self.masks[i],
@@ -269,7 +240,7 @@ impl FusedTrainer {
 
     /// The forward pass: activations, dropout masks and predictions.
     fn forward(&mut self, frames: &[u8], shapes: &[ConvShape], keep: f64, rng: &mut ChaCha8Rng) {
-        let (n, nconv, nhid) = (shapes[0].n, shapes.len(), self.hidden.len());
+        let (n, nconv, nhid) = (shapes[0].n, shapes.len(), self.arch.hidden.len());
         // images_to_tensor's arithmetic, image by image over the pool.
         self.x
             .par_chunks_mut(FRAME_BYTES)
@@ -293,7 +264,7 @@ impl FusedTrainer {
         }
         let scale = (1.0 / keep) as f32;
         let mut fan_in = self.features;
-        for (i, &width) in self.hidden.iter().enumerate() {
+        for (i, &width) in self.arch.hidden.iter().enumerate() {
             let p = 2 * (nconv + i);
             let input = dense_input(&self.acts, &self.dropped, i);
             linear_forward_into(
@@ -374,9 +345,9 @@ impl FusedTrainer {
     /// The backward pass after [`FusedTrainer::forward`]: every parameter's gradient,
     /// the penalties' included.
     fn backward(&mut self, labels: &[f32], shapes: &[ConvShape]) {
-        let (n, nconv, nhid) = (shapes[0].n, shapes.len(), self.hidden.len());
+        let (n, nconv, nhid) = (shapes[0].n, shapes.len(), self.arch.hidden.len());
         let po = 2 * (nconv + nhid);
-        let fan_in = self.hidden.last().copied().unwrap_or(self.features);
+        let fan_in = self.arch.hidden.last().copied().unwrap_or(self.features);
         // d loss / d prediction, then layer by layer.
         let g: Vec<f32> = self
             .pred
@@ -400,11 +371,11 @@ impl FusedTrainer {
             Some(upstream),
         );
         for i in (0..nhid).rev() {
-            let width = self.hidden[i];
+            let width = self.arch.hidden[i];
             let fan = if i == 0 {
                 self.features
             } else {
-                self.hidden[i - 1]
+                self.arch.hidden[i - 1]
             };
             let p = 2 * (nconv + i);
             // Through dropout, then the ELU (from its output).
