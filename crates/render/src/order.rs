@@ -14,8 +14,8 @@
 //! must be strictly nearer). In reverse order with `LessEqual`, the winner is the nearest,
 //! the last drawn among equals: the same fragment. The far plane needs the same care:
 //! against a buffer cleared to 1.0, `Less` never keeps a fragment at depth exactly 1.0, so
-//! the reversed draw clears to the largest float below 1.0 ([`REVERSED_CLEAR_DEPTH`]),
-//! which `LessEqual` passes exactly when `Less` passes 1.0.
+//! the reversed draw clears to the largest float below 1.0 ([`REVERSED_CLEAR_DEPTH`]): a
+//! fragment passes `LessEqual` against it exactly when it passes `Less` against 1.0.
 
 use std::ops::Range;
 

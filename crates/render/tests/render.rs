@@ -237,7 +237,8 @@ fn poses_along(t: &Track, cam: &CameraConfig, n: usize) -> Vec<CameraPose> {
 fn culled_reversed_drawing_draws_fewer_triangles_and_the_same_pixels() {
     // Drawing::Culled also draws in reverse order with the depth test `LessEqual`
     // (crate::order), against AllAhead's build order with `Less`: the same surface must
-    // win every pixel, ties between coplanar triangles and the far plane included.
+    // win every pixel, ties between coplanar triangles included (no pose here puts a
+    // fragment on the far plane; order.rs's unit test covers that case).
     let tracks = [
         fixture("short_sharp"),
         Track::load(repo().join("tracks/train1.toml")).unwrap(),
