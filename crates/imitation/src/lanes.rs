@@ -100,6 +100,10 @@ impl lanekeep_policy::EpochPool for Share<'_> {
     fn run(&self, epoch: &mut (dyn FnMut() + Send)) {
         self.install(epoch);
     }
+
+    fn threads(&self) -> usize {
+        Share::threads(self)
+    }
 }
 
 /// Runs `f` on every item, all at once (a lane each), each lane re-sizing its pool

@@ -15,9 +15,13 @@
 //!   steering perturbations that provoke the expert's interventions there.
 //! - [`supervise`]: the policy at the wheel under that rule, with a camera, counting
 //!   takeovers.
+//! - [`buffered`] and [`turns`]: a collection's runs driven side by side on free threads,
+//!   ahead of their turn, and cut to the budget their turn leaves, so that the data is
+//!   that of one run after the other.
 //! - [`experiment`]: the whole study: base model, iterations of collection, training and
 //!   evaluation per algorithm, resumable state and `results.json`.
 
+pub mod buffered;
 pub mod camera_loop;
 pub mod classifier;
 pub mod dataset;
@@ -34,7 +38,9 @@ pub mod renderers;
 pub mod round;
 pub mod safety;
 pub mod supervise;
+pub mod turns;
 
+pub use buffered::BufferedRun;
 pub use camera_loop::{camera_pose, drive_with_camera, drive_with_camera_from};
 pub use classifier::{SafetyClassifier, safety_targets, train_classifier};
 pub use dataset::{Controller, Dataset, DatasetWriter, FrameShape, Manifest, SampleMeta};
@@ -50,6 +56,6 @@ pub use safety::{
     time_to_line_crossing,
 };
 pub use supervise::{
-    CollectPlan, PolicyDriver, Supervised, SupervisedRun, collect_supervised, drive_supervised,
-    drive_supervised_from,
+    CollectPlan, PolicyDriver, Supervised, SupervisedRun, collect_supervised,
+    collect_supervised_buffered, drive_supervised, drive_supervised_from,
 };

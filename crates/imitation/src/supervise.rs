@@ -6,6 +6,7 @@ use lanekeep_render::{Image, Renderer};
 use lanekeep_sim::{Driver, Observation, PurePursuit, RunRecord, SimConfig};
 use lanekeep_track::Track;
 
+use crate::buffered::BufferedRun;
 use crate::camera_loop::drive_with_camera_from;
 use crate::classifier::SafetyClassifier;
 use crate::error::Result;
@@ -244,8 +245,25 @@ pub fn collect_supervised(
     plan: &CollectPlan,
     writer: &mut crate::dataset::DatasetWriter,
 ) -> Result<(SupervisedRun, u64)> {
+    let (run, kept) = collect_supervised_buffered(track, cfg, seed, renderer, policy, watch, plan)?;
+    kept.write(writer)?;
+    Ok((run, kept.len()))
+}
+
+/// [`collect_supervised`] into memory: the samples are held by the [`BufferedRun`], which
+/// can also give the run that a smaller budget would have (a run driven ahead of its
+/// turn, with the budget still open then).
+pub fn collect_supervised_buffered(
+    track: &Track,
+    cfg: &SimConfig,
+    seed: u64,
+    renderer: &mut Renderer,
+    policy: &mut dyn Driver,
+    watch: Watch<'_>,
+    plan: &CollectPlan,
+) -> Result<(SupervisedRun, BufferedRun)> {
     use crate::dataset::Controller;
-    let mut added = 0u64;
+    let mut kept = BufferedRun::default();
     let run = drive_supervised_from(
         track,
         cfg,
@@ -255,18 +273,18 @@ pub fn collect_supervised(
         policy,
         watch,
         |obs, input, s| {
-            if added >= plan.budget || plan.stop_s.is_some_and(|stop| obs.frenet.s > stop) {
+            kept.decision(obs.time_s);
+            if kept.len() >= plan.budget || plan.stop_s.is_some_and(|stop| obs.frenet.s > stop) {
                 return Ok(false);
             }
             if s.verdict.control == InControl::Expert {
                 // The expert's command is applied from the trigger frame on: it is the
                 // expert's frame.
-                writer.push(&input.rgb, &plan.sample(obs, s, Controller::Expert, seed))?;
-                added += 1;
+                kept.push(&input.rgb, plan.sample(obs, s, Controller::Expert, seed));
             }
             Ok(true)
         },
     )?;
-    writer.commit()?;
-    Ok((run, added))
+    kept.end(run.record.duration_s);
+    Ok((run, kept))
 }

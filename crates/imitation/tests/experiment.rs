@@ -12,7 +12,7 @@ use lanekeep_imitation::experiment::{
     run_experiment,
 };
 use lanekeep_imitation::{DatasetWriter, FrameShape};
-use lanekeep_policy::{Architecture, PilotNet};
+use lanekeep_policy::{Architecture, CallersPool, PilotNet};
 use lanekeep_track::Track;
 
 fn repo() -> PathBuf {
@@ -387,11 +387,9 @@ fn the_learned_safety_classifier_can_stand_in_for_the_rule() {
     let _ = std::fs::remove_dir_all(tmp("rule"));
 }
 
-#[test]
-fn phase_two_collects_on_training_curves_like_the_test_failure() {
-    let cfg = ExperimentConfig::preset("tiny", &repo()).unwrap();
-    let tracks: Vec<NamedTrack> = cfg
-        .track_paths()
+/// The tiny preset's tracks, as the experiment names them.
+fn named_tracks(cfg: &ExperimentConfig) -> Vec<NamedTrack> {
+    cfg.track_paths()
         .iter()
         .map(|p| NamedTrack {
             stem: lanekeep_imitation::experiment::config::stem(p),
@@ -399,9 +397,12 @@ fn phase_two_collects_on_training_curves_like_the_test_failure() {
             test: *p == cfg.tracks.test,
             extra: false,
         })
-        .collect();
-    // The model finished both training tracks and failed in the test track's sharp right.
-    let row = |t: &NamedTrack, finished: bool, end_s: f64| RunResult {
+        .collect()
+}
+
+/// An evaluation row of `t` for `collect`'s phase choice.
+fn eval_row(t: &NamedTrack, finished: bool, end_s: f64) -> RunResult {
+    RunResult {
         algorithm: Algorithm::EwcSd,
         iteration: 1,
         track: t.stem.clone(),
@@ -422,14 +423,104 @@ fn phase_two_collects_on_training_curves_like_the_test_failure() {
         mean_abs_lateral_m: 0.0,
         takeovers: None,
         takeover_s_m: Vec::new(),
+    }
+}
+
+/// Every file of a dataset folder, by name.
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .map(|p| {
+            let name = p.file_name().unwrap().to_string_lossy().into_owned();
+            (name, std::fs::read(&p).unwrap())
+        })
+        .collect();
+    out.sort();
+    out
+}
+
+/// Runs driven side by side, ahead of their turn, with the budget still open then, are
+/// cut to the budget their turn leaves: the dataset, runs and simulated time are those
+/// of one run after the other, bit for bit, for SafeDAgger's collection and DAgger's.
+#[test]
+fn collecting_several_runs_at_once_gives_one_run_after_the_others_data() {
+    let mut cfg = ExperimentConfig::preset("tiny", &repo()).unwrap();
+    let tracks = named_tracks(&cfg);
+    // Both training tracks failed: phase one drives them in turn.
+    let previous: Vec<RunResult> = tracks.iter().map(|t| eval_row(t, false, 20.0)).collect();
+    let net = PilotNet::new(Architecture::default(), 5, &candle_core::Device::Cpu).unwrap();
+    let dir = tmp("ahead");
+    let run = |cfg: &ExperimentConfig, a: Algorithm, threads: usize, name: &str| {
+        let d = dir.join(name);
+        let mut w = DatasetWriter::create(&d, FrameShape::MODEL_INPUT).unwrap();
+        let got = lanekeep_imitation::lanes::in_pool(threads, || {
+            collect(
+                cfg,
+                &tracks,
+                a,
+                2,
+                &net,
+                0.5,
+                None,
+                &previous,
+                &mut w,
+                &|_, _| {},
+                &CallersPool,
+            )
+        })
+        .unwrap();
+        drop(w);
+        (got, d)
     };
+    for a in [Algorithm::EwcSd, Algorithm::Dagger] {
+        // Each run's samples with an open budget.
+        cfg.collection.budget = 1_000_000;
+        cfg.collection.max_runs = 2;
+        let (open, d) = run(&cfg, a, 1, &format!("{}-open", a.as_str()));
+        let per_run = |run: u32| {
+            Dataset::open(&d)
+                .unwrap()
+                .samples()
+                .iter()
+                .filter(|s| s.run == run)
+                .count() as u64
+        };
+        let (first, second) = (per_run(1), per_run(2));
+        assert!(
+            first > 0 && second > 1,
+            "{a:?}: {first} and {second} samples"
+        );
+        assert_eq!(open.samples, first + second);
+        // A budget that the second run fills half-way: with three threads, runs 1-3 are
+        // driven at once with the whole budget open, the second is cut, the third dropped.
+        cfg.collection.budget = first + second / 2;
+        cfg.collection.max_runs = 6;
+        let (one, d1) = run(&cfg, a, 1, &format!("{}-1", a.as_str()));
+        let (three, d3) = run(&cfg, a, 3, &format!("{}-3", a.as_str()));
+        assert_eq!((one.runs, one.samples), (2, cfg.collection.budget), "{a:?}");
+        assert!(
+            one.simulated_s < open.simulated_s,
+            "{a:?}: the cut run is shorter"
+        );
+        assert_eq!(one, three, "{a:?}");
+        assert_eq!(files(&d1), files(&d3), "{a:?}: the datasets differ");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn phase_two_collects_on_training_curves_like_the_test_failure() {
+    let cfg = ExperimentConfig::preset("tiny", &repo()).unwrap();
+    let tracks = named_tracks(&cfg);
+    // The model finished both training tracks and failed in the test track's sharp right.
     let previous: Vec<RunResult> = tracks
         .iter()
         .map(|t| {
             if t.test {
-                row(t, false, 70.0)
+                eval_row(t, false, 70.0)
             } else {
-                row(t, true, t.track.length())
+                eval_row(t, true, t.track.length())
             }
         })
         .collect();
@@ -447,6 +538,7 @@ fn phase_two_collects_on_training_curves_like_the_test_failure() {
         &previous,
         &mut w,
         &|_, _| {},
+        &CallersPool,
     )
     .unwrap();
     drop(w);

@@ -222,11 +222,15 @@ pub fn train(
 /// Where a training's epochs run. [`train_split`] runs them in the caller's rayon pool;
 /// an experiment's lane runs each in a pool sized to its share of the cores when the
 /// epoch begins, so a training that outlasts the others gets their threads for its
-/// remaining epochs. Results never depend on the pool: every kernel reduces each value in
-/// one fixed order whatever the thread count.
+/// remaining epochs (an experiment's data collection takes its runs' pools from it the
+/// same way). Results never depend on the pool: every kernel reduces each value in one
+/// fixed order whatever the thread count.
 pub trait EpochPool {
     /// Runs `epoch` once, in the pool the epoch should use.
     fn run(&self, epoch: &mut (dyn FnMut() + Send));
+
+    /// The threads of the pool that [`EpochPool::run`] would use if called now.
+    fn threads(&self) -> usize;
 }
 
 /// Every epoch in the caller's own pool.
@@ -236,6 +240,10 @@ pub struct CallersPool;
 impl EpochPool for CallersPool {
     fn run(&self, epoch: &mut (dyn FnMut() + Send)) {
         epoch();
+    }
+
+    fn threads(&self) -> usize {
+        rayon::current_num_threads()
     }
 }
 

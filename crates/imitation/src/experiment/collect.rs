@@ -13,21 +13,23 @@
 //! safety rule still steps in, so runs cover whole tracks) and keeps frames at a stride
 //! that spreads its budget over the route, whoever steered.
 
-use lanekeep_policy::PilotNet;
+use lanekeep_policy::{EpochPool, PilotNet};
 use lanekeep_seed as seed;
 use lanekeep_sim::{Driver, Mixture, PurePursuit};
 
 use super::config::{Algorithm, ExperimentConfig};
 use super::results::{Phase, RunResult};
 use super::workers::{NamedTrack, with_renderer};
+use crate::buffered::BufferedRun;
 use crate::classifier::SafetyClassifier;
 use crate::dataset::{Controller, DatasetWriter};
 use crate::error::{ImitationError, Result};
 use crate::phase2::{Perturbed, similar_stretches};
 use crate::safety::InControl;
 use crate::supervise::{
-    CollectPlan, PolicyDriver, Watch, collect_supervised, drive_supervised_from,
+    CollectPlan, PolicyDriver, Watch, collect_supervised_buffered, drive_supervised_from,
 };
+use crate::turns::in_turn;
 
 /// How an iteration's collection went.
 #[derive(Debug, Clone, PartialEq)]
@@ -125,6 +127,8 @@ pub fn needs_data(cfg: &ExperimentConfig, tracks: &[NamedTrack], previous: &[Run
 /// iteration's model) into `writer`, given that model's evaluation `previous`.
 /// `beta` is DAgger's expert share; `classifier` is the learned safety classifier of
 /// `collection.safety = "classifier"`. `progress(samples, budget)` after every run.
+/// Runs go side by side in `pool`, as many as its threads; the result does not depend
+/// on them.
 #[expect(
     clippy::too_many_arguments,
     reason = "the closed loop's parts, each distinct"
@@ -140,6 +144,7 @@ pub fn collect(
     previous: &[RunResult],
     writer: &mut DatasetWriter,
     progress: &(dyn Fn(u64, u64) + Sync),
+    pool: &(dyn EpochPool + Sync),
 ) -> Result<Collected> {
     let watch = Watch {
         safety: &cfg.safety,
@@ -167,9 +172,9 @@ pub fn collect(
         runs: 0,
         simulated_s: 0.0,
     };
-    while out.samples < c.budget && out.runs < c.max_runs {
-        let leg = legs[out.runs as usize % legs.len()];
-        out.runs += 1;
+    // Run `number` (from 1) of the collection, driven with `budget` samples still open.
+    let drive = |number: u32, budget: u64| -> Result<BufferedRun> {
+        let leg = legs[(number - 1) as usize % legs.len()];
         let nt = &tracks[leg.track];
         if !nt.is_training() {
             return Err(ImitationError::Failed {
@@ -187,17 +192,17 @@ pub fn collect(
         };
         let run_seed = seed::derive(
             cfg.seed,
-            &format!("collect/{who}/{iteration}/{}/{}", nt.stem, out.runs),
+            &format!("collect/{who}/{iteration}/{}/{number}", nt.stem),
         );
         let plan = CollectPlan {
             track_name: nt.stem.clone(),
             iteration,
-            run: out.runs,
-            budget: c.budget - out.samples,
+            run: number,
+            budget,
             start_s: leg.start_s,
             stop_s: leg.stop_s,
         };
-        let (added, simulated) = with_renderer(&nt.track, &cfg.camera, cfg.backend, |r| {
+        with_renderer(&nt.track, &cfg.camera, cfg.backend, |r| {
             if algorithm == Algorithm::Dagger {
                 let mix = Mixture::new(
                     PurePursuit::default(),
@@ -214,11 +219,10 @@ pub fn collect(
                     watch,
                     &plan,
                     stride,
-                    writer,
                 )
             } else {
                 let mut driver = perturbed(PolicyDriver::new(net), &leg, cfg, run_seed);
-                let (run, added) = collect_supervised(
+                let (_, kept) = collect_supervised_buffered(
                     &nt.track,
                     &cfg.sim,
                     run_seed,
@@ -226,15 +230,30 @@ pub fn collect(
                     &mut driver,
                     watch,
                     &plan,
-                    writer,
                 )?;
-                Ok((added, run.record.duration_s))
+                Ok(kept)
             }
-        })?;
-        out.samples += added;
-        out.simulated_s += simulated;
-        progress(out.samples, c.budget);
-    }
+        })
+    };
+    // Runs are driven as many at a time as the pool has threads (one at a time while
+    // other lanes are busy), ahead of their turn, and each is cut to the budget its turn
+    // leaves (see [`crate::turns`]): the samples, runs and simulated time of one run
+    // after the other, whatever the threads.
+    in_turn(
+        c.max_runs,
+        c.budget,
+        pool,
+        &drive,
+        &mut |number, left, mut kept: BufferedRun| {
+            kept.cut_to(left);
+            kept.write(writer)?;
+            out.runs = number;
+            out.samples += kept.len();
+            out.simulated_s += kept.duration_s();
+            progress(out.samples, c.budget);
+            Ok(kept.len())
+        },
+    )?;
     if out.samples == 0 {
         return Err(ImitationError::Failed {
             what: format!("{} iteration {iteration}: collection", algorithm.as_str()),
@@ -273,9 +292,8 @@ fn collect_mixture(
     watch: Watch<'_>,
     plan: &CollectPlan,
     stride: u64,
-    writer: &mut DatasetWriter,
-) -> Result<(u64, f64)> {
-    let mut added = 0u64;
+) -> Result<BufferedRun> {
+    let mut kept = BufferedRun::default();
     let run = drive_supervised_from(
         &nt.track,
         &cfg.sim,
@@ -285,7 +303,8 @@ fn collect_mixture(
         &mut driver,
         watch,
         |obs, input, s| {
-            if added >= plan.budget || plan.stop_s.is_some_and(|stop| obs.frenet.s > stop) {
+            kept.decision(obs.time_s);
+            if kept.len() >= plan.budget || plan.stop_s.is_some_and(|stop| obs.frenet.s > stop) {
                 return Ok(false);
             }
             if obs.decision % stride != 0 {
@@ -299,11 +318,10 @@ fn collect_mixture(
             } else {
                 Controller::Policy
             };
-            writer.push(&input.rgb, &plan.sample(obs, s, driver, run_seed))?;
-            added += 1;
+            kept.push(&input.rgb, plan.sample(obs, s, driver, run_seed));
             Ok(true)
         },
     )?;
-    writer.commit()?;
-    Ok((added, run.record.duration_s))
+    kept.end(run.record.duration_s);
+    Ok(kept)
 }

@@ -94,6 +94,7 @@ pub(super) fn run_iteration(
         previous,
         &mut writer,
         &|d, n| ctx.stage(Some(a), i, Stage::Collect, d, n),
+        share,
     )?;
     drop(writer);
     let collect_s = t.elapsed().as_secs_f64();
