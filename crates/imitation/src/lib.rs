@@ -56,6 +56,6 @@ pub use safety::{
     time_to_line_crossing,
 };
 pub use supervise::{
-    CollectPlan, PolicyDriver, Supervised, SupervisedRun, collect_supervised,
-    collect_supervised_buffered, drive_supervised, drive_supervised_from,
+    CollectPlan, PolicyDriver, Supervised, SupervisedRun, collect_supervised, drive_supervised,
+    drive_supervised_from,
 };

@@ -203,6 +203,14 @@ pub struct Watch<'a> {
 }
 
 impl CollectPlan {
+    /// Called first at every decision of a collection run: whether the run stops here,
+    /// its budget full or past `stop_s`. It is the only place the budget acts, which is
+    /// what lets a run driven with more budget be cut to less ([`BufferedRun::cut_to`]).
+    pub fn stops_at(&self, obs: &Observation<'_>, kept: &mut BufferedRun) -> bool {
+        kept.decision(obs.time_s);
+        kept.len() >= self.budget || self.stop_s.is_some_and(|stop| obs.frenet.s > stop)
+    }
+
     /// The provenance of a sample kept at `obs`, labelled with the expert's command.
     pub fn sample(
         &self,
@@ -230,30 +238,11 @@ impl CollectPlan {
 
 /// SafeDAgger's collection: drives `policy` under the safety rule and keeps the frames
 /// where the expert is in control (each takeover's trigger frame included: the expert's
-/// command is applied there), labelled with the expert's command. Returns the run and how many samples it added.
-#[expect(
-    clippy::too_many_arguments,
-    reason = "the closed loop's parts, each distinct"
-)]
+/// command is applied there), labelled with the expert's command, until `plan.budget`
+/// samples are kept. Returns the run and its samples, held in memory for the caller to
+/// write ([`BufferedRun::write`]); the [`BufferedRun`] can also give the run a smaller
+/// budget would have (a run driven ahead of its turn, with the budget still open then).
 pub fn collect_supervised(
-    track: &Track,
-    cfg: &SimConfig,
-    seed: u64,
-    renderer: &mut Renderer,
-    policy: &mut dyn Driver,
-    watch: Watch<'_>,
-    plan: &CollectPlan,
-    writer: &mut crate::dataset::DatasetWriter,
-) -> Result<(SupervisedRun, u64)> {
-    let (run, kept) = collect_supervised_buffered(track, cfg, seed, renderer, policy, watch, plan)?;
-    kept.write(writer)?;
-    Ok((run, kept.len()))
-}
-
-/// [`collect_supervised`] into memory: the samples are held by the [`BufferedRun`], which
-/// can also give the run that a smaller budget would have (a run driven ahead of its
-/// turn, with the budget still open then).
-pub fn collect_supervised_buffered(
     track: &Track,
     cfg: &SimConfig,
     seed: u64,
@@ -273,8 +262,7 @@ pub fn collect_supervised_buffered(
         policy,
         watch,
         |obs, input, s| {
-            kept.decision(obs.time_s);
-            if kept.len() >= plan.budget || plan.stop_s.is_some_and(|stop| obs.frenet.s > stop) {
+            if plan.stops_at(obs, &mut kept) {
                 return Ok(false);
             }
             if s.verdict.control == InControl::Expert {

@@ -98,8 +98,12 @@ fn start<'scope, 't, R: Send>(
     width: usize,
     may_grow: bool,
 ) {
-    while shared.open(s) && s.in_flight < width.min(shared.pool.threads()).max(1) {
-        if may_grow && shared.pool.threads() > width {
+    loop {
+        let threads = shared.pool.threads();
+        if !shared.open(s)
+            || s.in_flight >= width.min(threads).max(1)
+            || (may_grow && threads > width)
+        {
             return;
         }
         let (number, open) = (s.next, shared.budget - s.used);
@@ -235,5 +239,38 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Run 1 waits (up to 10 s) for run 2 to start: one run after the other it never
+    /// would, so the test fails unless the runs are driven side by side.
+    #[test]
+    fn runs_are_driven_side_by_side_on_the_pools_threads() {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        use std::time::{Duration, Instant};
+        let second_started = AtomicBool::new(false);
+        let saw_second = AtomicBool::new(false);
+        let drive = |n: u32, open: u64| -> Result<u64> {
+            if n == 2 {
+                second_started.store(true, Ordering::SeqCst);
+            }
+            if n == 1 {
+                let t0 = Instant::now();
+                while !second_started.load(Ordering::SeqCst)
+                    && t0.elapsed() < Duration::from_secs(10)
+                {
+                    std::thread::yield_now();
+                }
+                saw_second.store(second_started.load(Ordering::SeqCst), Ordering::SeqCst);
+            }
+            Ok(open.min(1))
+        };
+        let taken = crate::lanes::in_pool(2, || {
+            in_turn(4, 10, &CallersPool, &drive, &mut |_, _, used| Ok(used))
+        });
+        assert_eq!(taken.unwrap(), 4);
+        assert!(
+            saw_second.load(Ordering::SeqCst),
+            "run 2 did not start while run 1 ran"
+        );
     }
 }

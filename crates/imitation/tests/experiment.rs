@@ -440,6 +440,37 @@ fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
     out
 }
 
+/// `collect` for iteration 2 of `a` into a new dataset at `dir`, in a pool of `threads`.
+#[expect(clippy::too_many_arguments, reason = "collect's inputs, each distinct")]
+fn collect_into(
+    cfg: &ExperimentConfig,
+    tracks: &[NamedTrack],
+    a: Algorithm,
+    net: &PilotNet,
+    beta: f64,
+    previous: &[RunResult],
+    dir: &Path,
+    threads: usize,
+) -> lanekeep_imitation::experiment::collect::Collected {
+    let mut w = DatasetWriter::create(dir, FrameShape::MODEL_INPUT).unwrap();
+    lanekeep_imitation::lanes::in_pool(threads, || {
+        collect(
+            cfg,
+            tracks,
+            a,
+            2,
+            net,
+            beta,
+            None,
+            previous,
+            &mut w,
+            &|_, _| {},
+            &CallersPool,
+        )
+    })
+    .unwrap()
+}
+
 /// Runs driven side by side, ahead of their turn, with the budget still open then, are
 /// cut to the budget their turn leaves: the dataset, runs and simulated time are those
 /// of one run after the other, bit for bit, for SafeDAgger's collection and DAgger's.
@@ -453,24 +484,7 @@ fn collecting_several_runs_at_once_gives_one_run_after_the_others_data() {
     let dir = tmp("ahead");
     let run = |cfg: &ExperimentConfig, a: Algorithm, threads: usize, name: &str| {
         let d = dir.join(name);
-        let mut w = DatasetWriter::create(&d, FrameShape::MODEL_INPUT).unwrap();
-        let got = lanekeep_imitation::lanes::in_pool(threads, || {
-            collect(
-                cfg,
-                &tracks,
-                a,
-                2,
-                &net,
-                0.5,
-                None,
-                &previous,
-                &mut w,
-                &|_, _| {},
-                &CallersPool,
-            )
-        })
-        .unwrap();
-        drop(w);
+        let got = collect_into(cfg, &tracks, a, &net, 0.5, &previous, &d, threads);
         (got, d)
     };
     for a in [Algorithm::EwcSd, Algorithm::Dagger] {
@@ -525,23 +539,17 @@ fn phase_two_collects_on_training_curves_like_the_test_failure() {
         })
         .collect();
     let dir = tmp("phase2");
-    let mut w = DatasetWriter::create(&dir, FrameShape::MODEL_INPUT).unwrap();
     let net = PilotNet::new(Architecture::default(), 3, &candle_core::Device::Cpu).unwrap();
-    let got = collect(
+    let got = collect_into(
         &cfg,
         &tracks,
         Algorithm::EwcSd,
-        2,
         &net,
         0.0,
-        None,
         &previous,
-        &mut w,
-        &|_, _| {},
-        &CallersPool,
-    )
-    .unwrap();
-    drop(w);
+        &dir,
+        1,
+    );
     assert_eq!(got.phase, Phase::SimilarStretches);
     assert!(got.samples > 0);
     let ds = Dataset::open(&dir).unwrap();

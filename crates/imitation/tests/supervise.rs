@@ -128,17 +128,10 @@ fn collection_keeps_expert_frames_and_takeover_triggers_as_the_experts() {
         stop_s: None,
     };
     let cfg = SimConfig::default();
-    let (run, added) = collect_supervised(
-        &t,
-        &cfg,
-        3,
-        &mut r,
-        &mut Constant(0.15),
-        watch,
-        &plan,
-        &mut w,
-    )
-    .unwrap();
+    let (run, kept) =
+        collect_supervised(&t, &cfg, 3, &mut r, &mut Constant(0.15), watch, &plan).unwrap();
+    kept.write(&mut w).unwrap();
+    let added = kept.len();
     let ds = Dataset::open(&dir).unwrap();
     assert_eq!(ds.len() as u64, added);
     assert_eq!(
@@ -172,18 +165,11 @@ fn collection_keeps_expert_frames_and_takeover_triggers_as_the_experts() {
     )
     .unwrap();
     let small = CollectPlan { budget: 5, ..plan };
-    let (_, n) = collect_supervised(
-        &t,
-        &cfg,
-        3,
-        &mut r,
-        &mut Constant(0.15),
-        watch,
-        &small,
-        &mut w2,
-    )
-    .unwrap();
-    assert_eq!(n, 5);
+    let (_, kept) =
+        collect_supervised(&t, &cfg, 3, &mut r, &mut Constant(0.15), watch, &small).unwrap();
+    kept.write(&mut w2).unwrap();
+    assert_eq!(kept.len(), 5);
+    assert_eq!(Dataset::open(&dir2).unwrap().len(), 5);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

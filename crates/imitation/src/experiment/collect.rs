@@ -27,7 +27,7 @@ use crate::error::{ImitationError, Result};
 use crate::phase2::{Perturbed, similar_stretches};
 use crate::safety::InControl;
 use crate::supervise::{
-    CollectPlan, PolicyDriver, Watch, collect_supervised_buffered, drive_supervised_from,
+    CollectPlan, PolicyDriver, Watch, collect_supervised, drive_supervised_from,
 };
 use crate::turns::in_turn;
 
@@ -222,7 +222,7 @@ pub fn collect(
                 )
             } else {
                 let mut driver = perturbed(PolicyDriver::new(net), &leg, cfg, run_seed);
-                let (_, kept) = collect_supervised_buffered(
+                let (_, kept) = collect_supervised(
                     &nt.track,
                     &cfg.sim,
                     run_seed,
@@ -303,8 +303,7 @@ fn collect_mixture(
         &mut driver,
         watch,
         |obs, input, s| {
-            kept.decision(obs.time_s);
-            if kept.len() >= plan.budget || plan.stop_s.is_some_and(|stop| obs.frenet.s > stop) {
+            if plan.stops_at(obs, &mut kept) {
                 return Ok(false);
             }
             if obs.decision % stride != 0 {
