@@ -686,6 +686,8 @@ proptest::proptest! {
             &Device::Cpu,
         );
         let good = std::fs::read(dir.join("p.safetensors")).unwrap();
+        // Every case writes the same two files again: none is left in the temp dir.
+        std::fs::remove_dir_all(&dir).unwrap();
         let _ = lanekeep_policy::checkpoint_from_bytes(
             &text,
             &good,
