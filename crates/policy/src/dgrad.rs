@@ -15,6 +15,7 @@
 //! comes); [`plan`] takes the kernel for the layers where it is the faster.
 
 use crate::direct::{BlockCache, cpu_has_avx2_fma, same_bits};
+use crate::direct512::cpu_has_avx512;
 use crate::kernels::{ConvShape, input_grad_image_gemm};
 
 /// Lanes of one AVX2 vector: a `dcols` row is computed eight values at a time.
@@ -34,7 +35,15 @@ static BLOCKS: BlockCache = BlockCache::new();
 /// gemm and col2im against direct), it is the faster for each of PilotNet's layers
 /// that has an input gradient: conv2 378-384 against 345-357 us, conv3 123 against
 /// 116-119, conv4 41 against 37-38.
+///
+/// Where the CPU has AVX-512F, gemm runs its AVX-512 kernels (the workspace builds it
+/// with its `x86-v4` feature) and is the faster for all three against this AVX2 kernel
+/// (one image on a Zen 5 EPYC: conv2 220 against 341 us, conv3 74 against 112, conv4
+/// 24 against 36), so there the input gradient stays on gemm and col2im.
 pub fn plan(s: &ConvShape) -> Option<usize> {
+    if cpu_has_avx512() {
+        return None;
+    }
     gemm_block_len(s)
 }
 
@@ -388,12 +397,15 @@ mod tests {
     }
 
     #[test]
-    fn the_plan_takes_every_layer_with_an_input_gradient() {
+    fn the_plan_takes_every_layer_with_an_input_gradient_unless_gemm_has_avx512() {
         let [_, c2, c3, c4, ..] = shapes()[..] else {
             unreachable!()
         };
         for s in [c2, c3, c4] {
-            assert_eq!(plan(&s).is_some(), cpu_has_avx2_fma(), "{s:?}");
+            let direct = cpu_has_avx2_fma() && !cpu_has_avx512();
+            assert_eq!(plan(&s).is_some(), direct, "{s:?}");
+            // The kernel itself stays usable (and tested) where the plan passes it by.
+            assert_eq!(gemm_block_len(&s).is_some(), cpu_has_avx2_fma(), "{s:?}");
         }
     }
 

@@ -14,8 +14,9 @@
 //! length that gives gemm's bits, or the gemm path where none does. [`plan`] then
 //! takes the direct kernel only for the layers where it is the faster.
 //!
-//! x86-64 with AVX2 and FMA only (checked at run time); everything else takes the gemm
-//! path.
+//! x86-64 with AVX2 and FMA (checked at run time), on sixteen-lane AVX-512 vectors where
+//! the CPU has them ([`crate::direct512`], the same bits); everything else takes the
+//! gemm path.
 
 use std::sync::Mutex;
 
@@ -72,6 +73,11 @@ static BLOCKS: BlockCache = BlockCache::new();
 /// 436-446 against 382-386 + 6; conv3 (110, 48) 120-122 against 110-113 + 11; conv4
 /// (60, 64) 44 against 36-38 + 7. So conv1 and conv2 take it at every batch size, conv3
 /// from 4 images and conv4 from 9 (a training batch). Either way the bits are the same.
+///
+/// Where the CPU has AVX-512 both sides run on it (gemm's AVX-512 kernels against
+/// [`crate::direct512`]) and the split is the same: one image on a Zen 5 EPYC, conv1
+/// 176 against 92 us + 0.7, conv2 252 against 211 + 6, conv3 69 against 51 + 12, conv4
+/// 26 against 18 + 7.5.
 pub fn plan(s: &ConvShape) -> Option<usize> {
     if s.n * s.positions() < MIN_POSITIONS_PER_FILTER * s.k {
         return None;
@@ -171,9 +177,9 @@ pub(crate) fn probe_values(len: usize, seed: u64) -> Vec<f32> {
 /// to reduce in ([`plan`], [`gemm_block_len`]).
 #[derive(Debug, Clone)]
 pub struct Filters {
-    wt: Vec<f32>,
-    kp: usize,
-    kc: usize,
+    pub(crate) wt: Vec<f32>,
+    pub(crate) kp: usize,
+    pub(crate) kc: usize,
 }
 
 impl Filters {
@@ -195,13 +201,48 @@ impl Filters {
     }
 }
 
+/// The vector extension a direct kernel runs on: the same bits either way.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Isa {
+    /// AVX2 and FMA, eight lanes (this module's kernel).
+    Avx2,
+    /// AVX-512F, sixteen lanes ([`crate::direct512`]).
+    Avx512,
+}
+
+impl Isa {
+    /// The widest this CPU runs (the direct kernels need AVX2 and FMA at least:
+    /// [`eligible`]).
+    pub(crate) fn best() -> Self {
+        if crate::direct512::cpu_has_avx512() {
+            Self::Avx512
+        } else {
+            Self::Avx2
+        }
+    }
+}
+
 /// One image: `y_img[p][k] = b + conv(x_img, w)`, before any activation, with `filters`
-/// made for this shape. Only for [`eligible`] shapes (panics otherwise).
+/// made for this shape, on the widest vectors this CPU has. Only for [`eligible`]
+/// shapes (panics otherwise).
+pub fn conv_forward_image(
+    x_img: &[f32],
+    filters: &Filters,
+    b: &[f32],
+    s: &ConvShape,
+    y_img: &mut [f32],
+) {
+    conv_forward_image_on(Isa::best(), x_img, filters, b, s, y_img);
+}
+
+/// [`conv_forward_image`] on the kernel for `isa` (which this CPU must have: panics
+/// otherwise).
 #[expect(
     unsafe_code,
-    reason = "the call into the AVX2 kernel, after its checks"
+    reason = "the call into the AVX2 or AVX-512 kernel, after its checks"
 )]
-pub fn conv_forward_image(
+pub(crate) fn conv_forward_image_on(
+    isa: Isa,
     x_img: &[f32],
     filters: &Filters,
     b: &[f32],
@@ -215,11 +256,22 @@ pub fn conv_forward_image(
     assert_eq!(b.len(), s.k);
     assert_eq!(y_img.len(), s.positions() * s.k);
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: `eligible` checked that this CPU has AVX2 and FMA, and the asserts above
-    // give every buffer the length of its shape, which is all `image` reads or writes.
-    unsafe {
-        x86::image(x_img, filters, b, s, y_img);
+    match isa {
+        // SAFETY: `eligible` checked that this CPU has AVX2 and FMA, and the asserts
+        // above give every buffer the length of its shape, which is all `image` reads
+        // or writes.
+        Isa::Avx2 => unsafe { x86::image(x_img, filters, b, s, y_img) },
+        Isa::Avx512 => {
+            assert!(
+                crate::direct512::cpu_has_avx512(),
+                "direct convolution: no AVX-512 here"
+            );
+            // SAFETY: as above, and AVX-512F checked just now.
+            unsafe { crate::direct512::image(x_img, filters, b, s, y_img) }
+        }
     }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = isa;
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -507,9 +559,22 @@ pub(crate) mod tests {
                 .collect();
             let mut want = vec![0.0; s.y_len()];
             conv_product_image_gemm(&x, &w, &b, s, &mut want, &mut Vec::new());
-            let mut got = vec![f32::NAN; s.y_len()];
-            conv_forward_image(&x, &Filters::new(&w, s, kc), &b, s, &mut got);
-            assert_same_bits(&got, &want, &format!("forward {s:?} (block {kc})"));
+            // Every kernel this CPU has, whichever the plan takes.
+            for isa in isas() {
+                let mut got = vec![f32::NAN; s.y_len()];
+                conv_forward_image_on(isa, &x, &Filters::new(&w, s, kc), &b, s, &mut got);
+                assert_same_bits(&got, &want, &format!("forward {s:?} (block {kc}, {isa:?})"));
+            }
+        }
+    }
+
+    /// The direct kernels this CPU runs: AVX2, and AVX-512 where it has it.
+    pub(crate) fn isas() -> Vec<Isa> {
+        if crate::direct512::cpu_has_avx512() {
+            vec![Isa::Avx2, Isa::Avx512]
+        } else {
+            eprintln!("no AVX-512 here: only the AVX2 kernel is checked");
+            vec![Isa::Avx2]
         }
     }
 

@@ -31,6 +31,7 @@ pub mod adam;
 pub mod checkpoint;
 pub mod dgrad;
 pub mod direct;
+mod direct512;
 mod elu;
 pub mod error;
 pub mod ewc;
@@ -44,6 +45,7 @@ mod scratch;
 pub mod step;
 pub mod train;
 pub mod wgrad;
+mod wgrad512;
 
 pub use checkpoint::{Checkpoint, checkpoint_from_bytes, load_checkpoint, save_checkpoint};
 pub use error::{PolicyError, Result};

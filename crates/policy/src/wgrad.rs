@@ -10,7 +10,8 @@
 //! one image both ways, the first time a shape comes. [`plan`] takes it for the layers
 //! where it is the faster: short im2col rows (conv1).
 
-use crate::direct::{BlockCache, cpu_has_avx2_fma, same_bits};
+use crate::direct::{BlockCache, Isa, cpu_has_avx2_fma, same_bits};
+use crate::direct512::cpu_has_avx512;
 use crate::kernels::{ConvShape, weight_grad_image_gemm};
 
 /// Lanes of one AVX2 vector: filters are computed eight at a time.
@@ -29,6 +30,10 @@ pub const MAX_KDIM: usize = 128;
 /// and not for the others' 432-900. One image, best of 40 interleaved rounds, gemm
 /// path against direct (`--example layers`): conv1 228 against 170 us, conv2 365
 /// against 576, conv3 122 against 153, conv4 40 against 63.
+///
+/// Where gemm runs its AVX-512 kernels (and this one stays on AVX2) the split is the
+/// same: one image on a Zen 5 EPYC, conv1 165 against 132 us, conv2 227 against 469,
+/// conv3 67 against 151, conv4 21 against 56.
 pub fn plan(s: &ConvShape) -> Option<usize> {
     if s.kdim() > MAX_KDIM {
         return None;
@@ -70,11 +75,26 @@ fn probe(s: &ConvShape) -> Option<usize> {
 /// One image's weight gradient, `dw[f][j] = sum over positions q of dy[q][f] cols[q][j]`
 /// (`dw` overwritten), reduced in blocks of `kc` positions. Only for [`eligible`]
 /// shapes (panics otherwise).
+/// On the widest vectors this CPU has (AVX-512 where it has it: [`crate::wgrad512`],
+/// the same bits).
+pub fn weight_grad_image(x_img: &[f32], dy_img: &[f32], s: &ConvShape, kc: usize, dw: &mut [f32]) {
+    weight_grad_image_on(Isa::best(), x_img, dy_img, s, kc, dw);
+}
+
+/// [`weight_grad_image`] on the kernel for `isa` (which this CPU must have: panics
+/// otherwise).
 #[expect(
     unsafe_code,
-    reason = "the call into the AVX2 kernel, after its checks"
+    reason = "the call into the AVX2 or AVX-512 kernel, after its checks"
 )]
-pub fn weight_grad_image(x_img: &[f32], dy_img: &[f32], s: &ConvShape, kc: usize, dw: &mut [f32]) {
+pub(crate) fn weight_grad_image_on(
+    isa: Isa,
+    x_img: &[f32],
+    dy_img: &[f32],
+    s: &ConvShape,
+    kc: usize,
+    dw: &mut [f32],
+) {
     assert!(
         eligible(s),
         "direct weight gradient: unsupported shape {s:?}"
@@ -84,11 +104,19 @@ pub fn weight_grad_image(x_img: &[f32], dy_img: &[f32], s: &ConvShape, kc: usize
     assert_eq!(dy_img.len(), s.positions() * s.k);
     assert_eq!(dw.len(), s.w_len());
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: `eligible` checked that this CPU has AVX2 and FMA, and the asserts above
-    // give every buffer the length of its shape, which is all `image` reads or writes.
-    unsafe {
-        x86::image(x_img, dy_img, s, kc, dw);
+    match isa {
+        // SAFETY: `eligible` checked that this CPU has AVX2 and FMA, and the asserts
+        // above give every buffer the length of its shape, which is all `image` reads
+        // or writes.
+        Isa::Avx2 => unsafe { x86::image(x_img, dy_img, s, kc, dw) },
+        Isa::Avx512 => {
+            assert!(cpu_has_avx512(), "direct weight gradient: no AVX-512 here");
+            // SAFETY: as above, and AVX-512F checked just now.
+            unsafe { crate::wgrad512::image(x_img, dy_img, s, kc, dw) }
+        }
     }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = isa;
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -268,7 +296,7 @@ mod x86 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::direct::tests::{assert_same_bits, pilotnet_shapes, shape};
+    use crate::direct::tests::{assert_same_bits, isas, pilotnet_shapes, shape};
 
     /// PilotNet's four layers and shapes with filters that are not whole vectors,
     /// reductions of one to several gemm blocks, strides 1-3.
@@ -298,9 +326,12 @@ mod tests {
             let dy = crate::direct::probe_values(s.y_len(), seed + 1);
             let mut want = vec![0.0; s.w_len()];
             weight_grad_image_gemm(&x, &dy, s, &mut want, &mut Vec::new());
-            let mut got = vec![f32::NAN; s.w_len()];
-            weight_grad_image(&x, &dy, s, kc, &mut got);
-            assert_same_bits(&got, &want, &format!("weight gradient {s:?} (block {kc})"));
+            for isa in isas() {
+                let mut got = vec![f32::NAN; s.w_len()];
+                weight_grad_image_on(isa, &x, &dy, s, kc, &mut got);
+                let what = format!("weight gradient {s:?} (block {kc}, {isa:?})");
+                assert_same_bits(&got, &want, &what);
+            }
         }
     }
 
