@@ -310,8 +310,9 @@ struct PolicyBench {
     /// Floating-point operations of one image's training step (its products:
     /// `lanekeep_policy::roofline::step_flops`).
     train_flop_per_image: f64,
-    /// This CPU's float32 FMA peak on the pool's threads at once, GFLOP/s (none without
-    /// AVX2 and FMA).
+    /// This CPU's float32 FMA peak on the pool's threads at once, GFLOP/s, on the
+    /// widest vectors the kernels run on here (AVX-512 where the CPU has it, else AVX2;
+    /// none without AVX2 and FMA).
     fma_peak_gflop_per_s: Option<f64>,
     /// The same on one thread.
     fma_peak_gflop_per_s_one_thread: Option<f64>,

@@ -5,6 +5,7 @@
 //! arithmetic (so without changing the numerics), whatever the framework; the same
 //! for inference with one image's forward products ([`forward_flops`]).
 
+use crate::direct::Isa;
 use crate::model::Architecture;
 
 /// Each layer's forward multiply-adds for one image: the convolutions', then the dense
@@ -57,41 +58,67 @@ const CHAINS: usize = 12;
 const STEPS: usize = 4_000_000;
 
 /// The float32 FMA peak of the caller's rayon pool, in GFLOP/s: every pool thread runs
-/// register-resident AVX2 FMA chains at the same time (`rayon::broadcast`) (so cores that share their FMA
-/// units, such as hyper-threads, count once), best of three runs. `None` on a CPU
-/// without AVX2 and FMA, where the kernels of this crate do not run either.
+/// register-resident FMA chains at the same time (`rayon::broadcast`) (so cores that
+/// share their FMA units, such as hyper-threads, count once), best of three runs, on
+/// the widest vectors this CPU has and the kernels run on (AVX-512 where it has it,
+/// else AVX2: [`Isa::best`]). `None` on a CPU without AVX2 and FMA, where the kernels of
+/// this crate do not run either.
 pub fn fma_peak_gflops() -> Option<f64> {
     if !crate::direct::cpu_has_avx2_fma() {
         return None;
     }
+    let isa = Isa::best();
     let threads = rayon::current_num_threads();
-    let flops = (threads * CHAINS * STEPS * 8 * 2) as f64;
+    let flops = (threads * CHAINS * STEPS * lanes(isa) * 2) as f64;
     let best = (0..3)
         .map(|_| {
             let t0 = std::time::Instant::now();
-            std::hint::black_box(rayon::broadcast(|_| fma_chains(STEPS)));
+            std::hint::black_box(rayon::broadcast(|_| fma_chains(isa, STEPS)));
             t0.elapsed().as_secs_f64()
         })
         .fold(f64::INFINITY, f64::min);
     Some(flops / best / 1e9)
 }
 
-/// [`CHAINS`] vectors of eight lanes, each lane `steps` times `a = a * M + 1/64` from
-/// zero, summed over lanes and chains: a value [`fma_chains_expected`] predicts, so a
-/// test can tell that every FMA ran. Only with AVX2 and FMA (panics otherwise).
-#[expect(unsafe_code, reason = "the call into the AVX2 loop, after its check")]
-pub(crate) fn fma_chains(steps: usize) -> f32 {
+/// Lanes of one vector of `isa`.
+fn lanes(isa: Isa) -> usize {
+    match isa {
+        Isa::Avx2 => 8,
+        Isa::Avx512 => 16,
+    }
+}
+
+/// [`CHAINS`] vectors of `isa`, each lane `steps` times `a = a * M + 1/64` from zero,
+/// summed over chains, then lanes in order: a value [`fma_chains_expected`] predicts,
+/// so a test can tell that every FMA ran. Only where the CPU has `isa` (panics
+/// otherwise).
+#[expect(
+    unsafe_code,
+    reason = "the call into the AVX2 or AVX-512 loop, after its check"
+)]
+pub(crate) fn fma_chains(isa: Isa, steps: usize) -> f32 {
     assert!(
         crate::direct::cpu_has_avx2_fma(),
         "the FMA peak loop needs AVX2 and FMA"
     );
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: checked above that the CPU has AVX2 and FMA; the loop touches no memory.
-    unsafe {
-        x86::chains(steps)
+    match isa {
+        // SAFETY: checked above that the CPU has AVX2 and FMA; the loop touches no memory.
+        Isa::Avx2 => unsafe { x86::chains(steps) },
+        Isa::Avx512 => {
+            assert!(
+                crate::direct512::cpu_has_avx512(),
+                "the AVX-512 peak loop needs AVX-512F"
+            );
+            // SAFETY: AVX-512F checked just now; the loop touches no memory.
+            unsafe { x86::chains512(steps) }
+        }
     }
     #[cfg(not(target_arch = "x86_64"))]
-    unreachable!("cpu_has_avx2_fma is false off x86-64")
+    {
+        let _ = (isa, steps);
+        unreachable!("cpu_has_avx2_fma is false off x86-64")
+    }
 }
 
 /// The multiplier of the peak loop: below 1, so every chain converges to a fixed point
@@ -101,7 +128,10 @@ const M: f32 = 0.5;
 const ADD: f32 = 1.0 / 64.0;
 
 #[cfg(target_arch = "x86_64")]
-#[expect(unsafe_code, reason = "AVX2 intrinsics in the FMA peak loop")]
+#[expect(
+    unsafe_code,
+    reason = "AVX2 and AVX-512 intrinsics in the FMA peak loop"
+)]
 mod x86 {
     use std::arch::x86_64::{
         _mm256_add_ps, _mm256_fmadd_ps, _mm256_set1_ps, _mm256_setzero_ps, _mm256_storeu_ps,
@@ -141,14 +171,49 @@ mod x86 {
         unsafe { _mm256_storeu_ps(lanes.as_mut_ptr(), sum) };
         lanes.iter().sum()
     }
+
+    /// [`super::fma_chains`] on AVX-512, after its check that the CPU has AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    pub(super) fn chains512(steps: usize) -> f32 {
+        use std::arch::x86_64::{
+            _mm512_add_ps, _mm512_fmadd_ps, _mm512_set1_ps, _mm512_setzero_ps, _mm512_storeu_ps,
+        };
+        let (m, add) = (_mm512_set1_ps(M), _mm512_set1_ps(ADD));
+        let mut acc = [_mm512_setzero_ps(); CHAINS];
+        for _ in 0..steps {
+            for a in &mut acc {
+                *a = _mm512_fmadd_ps(*a, m, add);
+            }
+            for a in &mut acc {
+                let mut v = *a;
+                // SAFETY: an empty asm on a register.
+                unsafe {
+                    std::arch::asm!(
+                        "/* {0} */",
+                        inout(zmm_reg) v,
+                        options(pure, nomem, nostack, preserves_flags)
+                    );
+                }
+                *a = v;
+            }
+        }
+        let mut sum = _mm512_setzero_ps();
+        for a in acc {
+            sum = _mm512_add_ps(sum, a);
+        }
+        let mut lanes = [0.0f32; 16];
+        // SAFETY: a local array of sixteen values.
+        unsafe { _mm512_storeu_ps(lanes.as_mut_ptr(), sum) };
+        lanes.iter().sum()
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// What [`fma_chains`] returns for `steps`, computed in plain scalar code.
-    fn fma_chains_expected(steps: usize) -> f32 {
+    /// What [`fma_chains`] returns on `isa` for `steps`, computed in plain scalar code.
+    fn fma_chains_expected(isa: Isa, steps: usize) -> f32 {
         let mut a = 0.0f32;
         for _ in 0..steps {
             a = a.mul_add(M, ADD);
@@ -159,7 +224,7 @@ mod tests {
             v += a;
         }
         let mut s = 0.0f32;
-        for _ in 0..8 {
+        for _ in 0..lanes(isa) {
             s += v;
         }
         s
@@ -197,14 +262,16 @@ mod tests {
         }
         // 1/64 / (1 - 1/2) = 1/32 is the fixed point: a few steps have not reached it,
         // so the value tells the step count; after 0 steps every chain is zero.
-        for steps in [0, 1, 2, 3, 7, 20] {
-            assert_eq!(
-                fma_chains(steps).to_bits(),
-                fma_chains_expected(steps).to_bits(),
-                "{steps} steps"
-            );
+        for isa in crate::direct::tests::isas() {
+            for steps in [0, 1, 2, 3, 7, 20] {
+                assert_eq!(
+                    fma_chains(isa, steps).to_bits(),
+                    fma_chains_expected(isa, steps).to_bits(),
+                    "{steps} steps on {isa:?}"
+                );
+            }
+            assert_ne!(fma_chains(isa, 3), fma_chains(isa, 4));
         }
-        assert_ne!(fma_chains(3), fma_chains(4));
     }
 
     #[test]
