@@ -2,8 +2,9 @@
 //!
 //! `exp(x) - 1` is [`expm1_neg`]'s own approximation (within 1 ulp), not libm's, so
 //! that the activation vectorises. Where the CPU has AVX2, [`elu_in_place`] runs an
-//! eight-lane copy of the same IEEE operations in the same order, bit for bit the
-//! scalar result (tested), so a machine's results do not depend on which loop ran.
+//! eight-lane copy of the same IEEE operations in the same order (sixteen lanes where
+//! it has AVX-512F), bit for bit the scalar result (tested), so a machine's results do
+//! not depend on which loop ran.
 //! Neither loop fuses a multiply and an add: Rust never contracts them. The baseline
 //! build (x86-64 v1) runs the scalar loop four lanes wide, and its polynomial's
 //! latency, not its arithmetic, set its speed: 141 us for conv1's 72,912 outputs,
@@ -52,18 +53,54 @@ fn expm1_neg(x: f32) -> f32 {
 
 /// `elu` in place: the activation of every convolution on the CPU, and of the dense
 /// layers in the training step.
+pub fn elu_in_place(v: &mut [f32]) {
+    if crate::direct512::cpu_has_avx512() {
+        elu_in_place_avx512(v);
+    } else if cpu_has_avx2() {
+        elu_in_place_avx2(v);
+    } else {
+        elu_in_place_scalar(v);
+    }
+}
+
+/// Whether this CPU runs the AVX2 loop (never off x86-64).
+fn cpu_has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// The eight-lane loop of [`elu_in_place`] (panics without AVX2).
+#[expect(unsafe_code, reason = "the call into the AVX2 loop, after its check")]
+fn elu_in_place_avx2(v: &mut [f32]) {
+    assert!(cpu_has_avx2(), "the AVX2 ELU needs AVX2");
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: the CPU has AVX2.
+    unsafe {
+        x86::elu_in_place(v);
+    }
+}
+
+/// The sixteen-lane loop of [`elu_in_place`] (panics without AVX-512F).
 #[expect(
     unsafe_code,
-    reason = "a call to the AVX2 build of the loop, where the CPU has AVX2"
+    reason = "the call into the AVX-512 loop, after its check"
 )]
-pub fn elu_in_place(v: &mut [f32]) {
+fn elu_in_place_avx512(v: &mut [f32]) {
+    assert!(
+        crate::direct512::cpu_has_avx512(),
+        "the AVX-512 ELU needs AVX-512F"
+    );
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2.
-        unsafe { x86::elu_in_place(v) };
-        return;
+    // SAFETY: the CPU has AVX-512F.
+    unsafe {
+        x86::elu_in_place512(v);
     }
-    elu_in_place_scalar(v);
 }
 
 /// The portable loop of [`elu_in_place`] (compiled for the baseline CPU: four lanes).
@@ -161,6 +198,74 @@ mod x86 {
         }
     }
 
+    /// [`super::elu_in_place`] sixteen lanes at a time, [`UNROLL`] vectors per step,
+    /// the tail by the scalar function: [`elu8`]'s operations on AVX-512 vectors. A
+    /// masked store is a plain instruction on AVX-512 (no microcode), so the loop needs
+    /// no asm to keep LLVM from one.
+    #[target_feature(enable = "avx512f")]
+    pub(super) fn elu_in_place512(v: &mut [f32]) {
+        use std::arch::x86_64::{_mm512_loadu_ps, _mm512_setzero_ps, _mm512_storeu_ps};
+        let mut chunks = v.chunks_exact_mut(16 * UNROLL);
+        for c in &mut chunks {
+            let p = c.as_mut_ptr();
+            // SAFETY: `c` holds `16 UNROLL` values; each vector is the sixteen at
+            // `p + 16 u`, read and then written back.
+            unsafe {
+                let mut x = [_mm512_setzero_ps(); UNROLL];
+                for (u, x) in x.iter_mut().enumerate() {
+                    *x = _mm512_loadu_ps(p.add(16 * u));
+                }
+                let y = x.map(|x| elu16(x));
+                for (u, y) in y.iter().enumerate() {
+                    _mm512_storeu_ps(p.add(16 * u), *y);
+                }
+            }
+        }
+        for v in chunks.into_remainder() {
+            *v = elu(*v);
+        }
+    }
+
+    /// [`elu8`] on sixteen lanes, the same operations in the same order.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    fn elu16(v: std::arch::x86_64::__m512) -> std::arch::x86_64::__m512 {
+        use std::arch::x86_64::{
+            __m512, _mm512_add_epi32, _mm512_add_ps, _mm512_castps_si512, _mm512_castsi512_ps,
+            _mm512_cmp_ps_mask, _mm512_mask_blend_ps, _mm512_max_ps, _mm512_mul_ps,
+            _mm512_set1_epi32, _mm512_set1_ps, _mm512_setzero_ps, _mm512_slli_epi32,
+            _mm512_sub_epi32, _mm512_sub_ps,
+        };
+        let c = _mm512_set1_ps;
+        // max_ps returns its second operand when either is a NaN, as AVX2's does.
+        let x = _mm512_max_ps(c(-87.0), v);
+        let t = _mm512_add_ps(_mm512_mul_ps(x, c(std::f32::consts::LOG2_E)), c(SHIFTER));
+        let kf = _mm512_sub_ps(t, c(SHIFTER));
+        let k = _mm512_sub_epi32(
+            _mm512_castps_si512(t),
+            _mm512_set1_epi32(SHIFTER.to_bits() as i32),
+        );
+        let r = _mm512_sub_ps(
+            _mm512_sub_ps(x, _mm512_mul_ps(kf, c(LN2_HI))),
+            _mm512_mul_ps(kf, c(LN2_LO)),
+        );
+        let horner = |acc: __m512, coef: f32| _mm512_add_ps(c(coef), _mm512_mul_ps(r, acc));
+        let mut poly = horner(c(1.0 / 5040.0), 1.0 / 720.0);
+        poly = horner(poly, 1.0 / 120.0);
+        poly = horner(poly, 1.0 / 24.0);
+        poly = horner(poly, 1.0 / 6.0);
+        poly = horner(poly, 1.0 / 2.0);
+        let em1_r = _mm512_add_ps(r, _mm512_mul_ps(_mm512_mul_ps(r, r), poly));
+        let two_k = _mm512_castsi512_ps(_mm512_slli_epi32::<23>(_mm512_add_epi32(
+            k,
+            _mm512_set1_epi32(127),
+        )));
+        let e = _mm512_add_ps(_mm512_mul_ps(two_k, em1_r), _mm512_sub_ps(two_k, c(1.0)));
+        // `if v > 0 { v } else { e }`: an ordered compare, false for a NaN.
+        let positive = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(v, _mm512_setzero_ps());
+        _mm512_mask_blend_ps(positive, e, v)
+    }
+
     /// [`super::elu`] on eight lanes: [`super::expm1_neg`]'s operations one by one.
     #[target_feature(enable = "avx2")]
     #[inline]
@@ -239,11 +344,35 @@ mod tests {
         assert_eq!(elu(-87.5), -1.0);
     }
 
-    /// The AVX2 loop gives the scalar function's bits on every input class: the
-    /// expm1 range densely, positives, both zeros, subnormals, the clamp, infinities
-    /// and NaNs, at every offset of a vector (lengths that leave every tail).
+    /// A loop over a slice, by name.
+    type Loop = (&'static str, fn(&mut [f32]));
+
+    /// The vector loops this CPU runs, by name.
+    fn vector_loops() -> Vec<Loop> {
+        let mut out: Vec<Loop> = Vec::new();
+        if cpu_has_avx2() {
+            out.push(("AVX2", elu_in_place_avx2));
+        }
+        if crate::direct512::cpu_has_avx512() {
+            out.push(("AVX-512", elu_in_place_avx512));
+        } else {
+            eprintln!("no AVX-512 here: its loop is not checked");
+        }
+        out.push(("the dispatch", elu_in_place));
+        out
+    }
+
+    /// The AVX2 and AVX-512 loops give the scalar function's bits on every input class:
+    /// the expm1 range densely, positives, both zeros, subnormals, the clamp,
+    /// infinities and NaNs, at every offset of a vector (lengths that leave every tail).
     #[test]
-    fn the_avx2_loop_is_the_scalar_function_bit_for_bit() {
+    fn the_vector_loops_are_the_scalar_function_bit_for_bit() {
+        for (name, run) in vector_loops() {
+            check_loop(name, run);
+        }
+    }
+
+    fn check_loop(name: &str, run: fn(&mut [f32])) {
         let mut xs: Vec<f32> = (0..=100 * 1024).map(|i| -(i as f32) / 1024.0).collect();
         xs.extend((0..20_000).map(|i| (i as f32 - 10_000.0) * 1e-3));
         xs.extend((0..3_000).map(|i| -1e-30 * 1.05f32.powi(i)));
@@ -267,16 +396,16 @@ mod tests {
         ]);
         let want: Vec<u32> = xs.iter().map(|&x| elu(x).to_bits()).collect();
         let mut got = xs.clone();
-        elu_in_place(&mut got);
+        run(&mut got);
         let got: Vec<u32> = got.iter().map(|v| v.to_bits()).collect();
         for (i, (g, w)) in got.iter().zip(&want).enumerate() {
-            assert_eq!(g, w, "elu({:e}): {g:#x} against {w:#x}", xs[i]);
+            assert_eq!(g, w, "{name}: elu({:e}): {g:#x} against {w:#x}", xs[i]);
         }
-        for len in 0..40 {
+        for len in 0..70 {
             let mut v = xs[xs.len() - len..].to_vec();
-            elu_in_place(&mut v);
+            run(&mut v);
             for (g, w) in v.iter().zip(&want[want.len() - len..]) {
-                assert_eq!(g.to_bits(), *w, "length {len}");
+                assert_eq!(g.to_bits(), *w, "{name}: length {len}");
             }
         }
     }
