@@ -38,8 +38,8 @@ static BLOCKS: BlockCache = BlockCache::new();
 ///
 /// Where the CPU has AVX-512F, gemm runs its AVX-512 kernels (the workspace builds it
 /// with its `x86-v4` feature) and is the faster for all three against this AVX2 kernel
-/// (one image on a Zen 5 EPYC: conv2 220 against 341 us, conv3 74 against 112, conv4
-/// 24 against 36), so there the input gradient stays on gemm and col2im.
+/// (one image on a Zen 5 EPYC, quiet: conv2 181 against 276 us, conv3 59 against 92,
+/// conv4 20 against 31), so there the input gradient stays on gemm and col2im.
 pub fn plan(s: &ConvShape) -> Option<usize> {
     if cpu_has_avx512() {
         return None;

@@ -75,9 +75,9 @@ static BLOCKS: BlockCache = BlockCache::new();
 /// from 4 images and conv4 from 9 (a training batch). Either way the bits are the same.
 ///
 /// Where the CPU has AVX-512 both sides run on it (gemm's AVX-512 kernels against
-/// [`crate::direct512`]) and the split is the same: one image on a Zen 5 EPYC, conv1
-/// 176 against 92 us + 0.7, conv2 252 against 211 + 6, conv3 69 against 51 + 12, conv4
-/// 26 against 18 + 7.5.
+/// [`crate::direct512`]) and the split is about the same: one image on a Zen 5 EPYC,
+/// quiet, conv1 111 against 80 us + 0.4, conv2 206 against 177 + 4, conv3 58 against
+/// 44 + 8, conv4 21 against 16 + 5 (so conv3 one frame at a time would gain 6 us there).
 pub fn plan(s: &ConvShape) -> Option<usize> {
     if s.n * s.positions() < MIN_POSITIONS_PER_FILTER * s.k {
         return None;

@@ -31,9 +31,10 @@ pub const MAX_KDIM: usize = 128;
 /// path against direct (`--example layers`): conv1 228 against 170 us, conv2 365
 /// against 576, conv3 122 against 153, conv4 40 against 63.
 ///
-/// Where gemm runs its AVX-512 kernels (and this one stays on AVX2) the split is the
-/// same: one image on a Zen 5 EPYC, conv1 165 against 132 us, conv2 227 against 469,
-/// conv3 67 against 151, conv4 21 against 56.
+/// Where the CPU has AVX-512 both sides run on it (gemm's AVX-512 kernels against
+/// [`crate::wgrad512`]) and the split is the same: one image on a Zen 5 EPYC, quiet,
+/// conv1 125 against 74 us, conv2 190 against 194, conv3 59 against 64, conv4 19
+/// against 29.
 pub fn plan(s: &ConvShape) -> Option<usize> {
     if s.kdim() > MAX_KDIM {
         return None;
@@ -73,10 +74,9 @@ fn probe(s: &ConvShape) -> Option<usize> {
 }
 
 /// One image's weight gradient, `dw[f][j] = sum over positions q of dy[q][f] cols[q][j]`
-/// (`dw` overwritten), reduced in blocks of `kc` positions. Only for [`eligible`]
-/// shapes (panics otherwise).
-/// On the widest vectors this CPU has (AVX-512 where it has it: [`crate::wgrad512`],
-/// the same bits).
+/// (`dw` overwritten), reduced in blocks of `kc` positions, on the widest vectors this
+/// CPU has (AVX-512 where it has it: [`crate::wgrad512`], the same bits). Only for
+/// [`eligible`] shapes (panics otherwise).
 pub fn weight_grad_image(x_img: &[f32], dy_img: &[f32], s: &ConvShape, kc: usize, dw: &mut [f32]) {
     weight_grad_image_on(Isa::best(), x_img, dy_img, s, kc, dw);
 }
