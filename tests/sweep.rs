@@ -156,19 +156,31 @@ fn a_sweep_gives_the_same_cells_alone_here_killed_and_on_slurm() {
     assert!(out.contains("0 failed"), "{out}");
     same_cells(&local, &killed, "after a kill and a rerun");
 
-    // A real Slurm: two job arrays, the algorithms after the base models.
-    let have_sbatch = std::process::Command::new("sbatch")
-        .arg("--version")
-        .output()
-        .is_ok();
-    if !have_sbatch {
+    // A real Slurm: two job arrays, the algorithms after the base models. It needs
+    // sbatch and a controller that answers (sinfo fails without one).
+    let runs = |program: &str, arg: &str| {
+        std::process::Command::new(program)
+            .arg(arg)
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    let missing = if !runs("sbatch", "--version") {
+        Some(
+            "sbatch is not installed (.ci/run installs Slurm and starts a one-node cluster with .ci/slurm.sh)",
+        )
+    } else if !runs("sinfo", "-h") {
+        Some(
+            "no Slurm controller answers (sinfo failed; `.ci/slurm.sh start` starts a one-node cluster, as root)",
+        )
+    } else {
+        None
+    };
+    if let Some(why) = missing {
         assert!(
             std::env::var_os("LANEKEEP_REQUIRE_SLURM").is_none(),
-            "LANEKEEP_REQUIRE_SLURM is set but sbatch is not installed"
+            "LANEKEEP_REQUIRE_SLURM is set but {why}"
         );
-        eprintln!(
-            "SKIPPED the Slurm part of this test: sbatch is not installed (.ci/run installs Slurm and starts a one-node cluster with .ci/slurm.sh)"
-        );
+        eprintln!("SKIPPED the Slurm part of this test: {why}");
         let _ = std::fs::remove_dir_all(&root);
         return;
     }
