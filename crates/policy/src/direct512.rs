@@ -64,8 +64,7 @@ pub(crate) unsafe fn image(x: &[f32], filters: &Filters, b: &[f32], s: &ConvShap
     }
     let mut f = 0;
     while f < kp {
-        let vectors = (kp - f).div_ceil(LANES);
-        let nv = if vectors == 3 { 3 } else { vectors.min(2) };
+        let nv = block_vectors((kp - f).div_ceil(LANES));
         match nv {
             3 => tiles!(f, 3, 9; 1 2 3 4 5 6 7 8 9),
             2 => tiles!(f, 2, 14; 1 2 3 4 5 6 7 8 9 10 11 12 13 14),
@@ -75,9 +74,18 @@ pub(crate) unsafe fn image(x: &[f32], filters: &Filters, b: &[f32], s: &ConvShap
     }
 }
 
-/// The mask of the first `n` of a vector's sixteen lanes.
+/// How many of the `vectors` left of a layer's filters one block takes: three when
+/// that is all, else up to two (the tiles' register budget: 9 x 3, 14 x 2, 16 x 1). This
+/// kernel's and [`crate::wgrad512`]'s.
 #[cfg(target_arch = "x86_64")]
-fn first(n: usize) -> u16 {
+pub(crate) fn block_vectors(vectors: usize) -> usize {
+    if vectors == 3 { 3 } else { vectors.min(2) }
+}
+
+/// The mask of the first `n` of a vector's sixteen lanes (this kernel's and
+/// [`crate::wgrad512`]'s).
+#[cfg(target_arch = "x86_64")]
+pub(crate) fn first(n: usize) -> u16 {
     if n >= LANES {
         u16::MAX
     } else {

@@ -7,6 +7,8 @@
 //! slow on AMD, so the AVX2 kernel avoids them where it can).
 
 #[cfg(target_arch = "x86_64")]
+use crate::direct512::{block_vectors, first};
+#[cfg(target_arch = "x86_64")]
 use crate::kernels::ConvShape;
 
 /// Lanes of one AVX-512 vector.
@@ -48,24 +50,13 @@ pub(crate) unsafe fn image(x: &[f32], dy: &[f32], s: &ConvShape, kc: usize, dw: 
     }
     let mut f = 0;
     while f < k {
-        let vectors = (k - f).div_ceil(LANES);
-        let nv = if vectors == 3 { 3 } else { vectors.min(2) };
+        let nv = block_vectors((k - f).div_ceil(LANES));
         match nv {
             3 => tiles!(f, 3, 9; 1 2 3 4 5 6 7 8 9),
             2 => tiles!(f, 2, 14; 1 2 3 4 5 6 7 8 9 10 11 12 13 14),
             _ => tiles!(f, 1, 16; 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16),
         }
         f += nv * LANES;
-    }
-}
-
-/// The mask of the first `n` of a vector's sixteen lanes.
-#[cfg(target_arch = "x86_64")]
-fn first(n: usize) -> u16 {
-    if n >= LANES {
-        u16::MAX
-    } else {
-        (1u16 << n) - 1
     }
 }
 
