@@ -10,7 +10,9 @@
 //! latency, not its arithmetic, set its speed: 141 us for conv1's 72,912 outputs,
 //! against 72 us for the AVX2 loop (best of 40 rounds, one image, in one window), and
 //! 48 us once LLVM no longer stored it through a masked store (best of 200, another
-//! window, 66 us before).
+//! window, 66 us before). On a Zen 3 EPYC the loop took 72 us again until the vectors
+//! of a step went through `elu8` in a plain loop instead of a closure LLVM left
+//! uninlined: 48 us (best of 400, three rounds each, one window).
 
 use rayon::prelude::*;
 
@@ -187,7 +189,13 @@ mod x86 {
                     );
                     *x = v;
                 }
-                let y = x.map(|x| elu8(x));
+                // A loop, not `x.map(|x| elu8(x))`: LLVM did not inline that closure,
+                // so each vector was a call whose chain of 25 dependent operations ran
+                // alone (72 us for conv1's outputs on a Zen 3 EPYC, against 48 as a loop).
+                let mut y = x;
+                for y in &mut y {
+                    *y = elu8(*y);
+                }
                 for (u, y) in y.iter().enumerate() {
                     _mm256_storeu_ps(p.add(8 * u), *y);
                 }
@@ -215,7 +223,11 @@ mod x86 {
                 for (u, x) in x.iter_mut().enumerate() {
                     *x = _mm512_loadu_ps(p.add(16 * u));
                 }
-                let y = x.map(|x| elu16(x));
+                // A loop, as in `elu_in_place`: the closure of `x.map` was not inlined.
+                let mut y = x;
+                for y in &mut y {
+                    *y = elu16(*y);
+                }
                 for (u, y) in y.iter().enumerate() {
                     _mm512_storeu_ps(p.add(16 * u), *y);
                 }
