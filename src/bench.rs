@@ -624,9 +624,8 @@ struct LoopBench {
 /// runs it: in parallel, one renderer per worker thread.
 pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
     use lanekeep_imitation::drive_with_camera;
-    use lanekeep_imitation::experiment::workers::{adapter_name, with_renderer};
+    use lanekeep_imitation::experiment::workers::adapter_name;
     use lanekeep_policy::{Architecture, PilotNet, load_checkpoint};
-    use rayon::prelude::*;
     let tracks = load_tracks(&args.tracks)?;
     let dev = candle_core::Device::Cpu;
     let net = match &args.model {
@@ -647,23 +646,31 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
     // inside the runs.
     let round = || -> Result<(f64, u64, f64, f64, f64)> {
         let t0 = Instant::now();
-        let out: Vec<(f64, u64, f64, f64)> = jobs
-            .par_iter()
-            .map(|&(t, r)| {
+        // Through the experiment's own round: the same schedule (longest first) and
+        // renderers.
+        let names: Vec<(&str, &lanekeep_track::Track)> = tracks
+            .iter()
+            .map(|nt| (nt.stem.as_str(), &nt.track))
+            .collect();
+        let out: Vec<(f64, u64, f64, f64)> = lanekeep_imitation::run_round(
+            &names,
+            args.runs,
+            1,
+            seed::THESIS_SEED,
+            Some((&cam, backend)),
+            &|_, _| {},
+            |job, renderer| {
+                let renderer = renderer.expect("the camera is on");
                 let t_run = Instant::now();
-                let nt = &tracks[t];
-                let s = seed::run_seed(seed::THESIS_SEED, &nt.stem, r);
                 let mut expert = PurePursuit::default();
                 let (mut decisions, mut infer_s) = (0u64, 0.0f64);
-                let rec = with_renderer(&nt.track, &cam, backend, |renderer| {
-                    drive_with_camera(&nt.track, &cfg, s, renderer, |obs, input| {
-                        decisions += 1;
-                        let t_infer = Instant::now();
-                        let p = f64::from(net.predict(&input.rgb)?[0]);
-                        infer_s += t_infer.elapsed().as_secs_f64();
-                        let e = expert.command(obs);
-                        Ok(Some(if args.policy_steers { p } else { e }))
-                    })
+                let rec = drive_with_camera(job.track, &cfg, job.seed, renderer, |obs, input| {
+                    decisions += 1;
+                    let t_infer = Instant::now();
+                    let p = f64::from(net.predict(&input.rgb)?[0]);
+                    infer_s += t_infer.elapsed().as_secs_f64();
+                    let e = expert.command(obs);
+                    Ok(Some(if args.policy_steers { p } else { e }))
                 })?;
                 Ok((
                     rec.duration_s,
@@ -671,8 +678,8 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
                     infer_s,
                     t_run.elapsed().as_secs_f64(),
                 ))
-            })
-            .collect::<Result<_, lanekeep_imitation::ImitationError>>()?;
+            },
+        )?;
         let wall = t0.elapsed().as_secs_f64();
         Ok((
             out.iter().map(|o| o.0).sum(),
