@@ -15,7 +15,6 @@
 //!   steering perturbations that provoke the expert's interventions there.
 //! - [`supervise`]: the policy at the wheel under that rule, with a camera, counting
 //!   takeovers.
-//! - [`round`] and [`schedule`]: a round's runs in parallel, the longest first.
 //! - [`buffered`] and [`turns`]: a collection's runs driven side by side on free threads,
 //!   ahead of their turn, and cut to the budget their turn leaves, so that the data is
 //!   that of one run after the other.
@@ -38,7 +37,6 @@ pub mod record;
 pub mod renderers;
 pub mod round;
 pub mod safety;
-pub mod schedule;
 pub mod supervise;
 pub mod turns;
 
@@ -57,7 +55,6 @@ pub use safety::{
     Criterion, InControl, SafetyConfig, SafetyRule, Situation, Trigger, Verdict,
     time_to_line_crossing,
 };
-pub use schedule::{longest_first_order, map_longest_first};
 pub use supervise::{
     CollectPlan, PolicyDriver, Supervised, SupervisedRun, collect_supervised, drive_supervised,
     drive_supervised_from,

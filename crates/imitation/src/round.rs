@@ -1,6 +1,5 @@
 //! One round of runs: every track driven `runs` times (and each run in `variants` ways),
-//! in parallel on the current rayon pool, the longest tracks' runs first
-//! ([`crate::schedule`]). Each run has its own seed, derived from the
+//! in parallel on the current rayon pool. Each run has its own seed, derived from the
 //! round's seed, the track's name and the run number (so the same for every variant,
 //! algorithm and iteration), and, when the camera is on, this thread's cached renderer.
 //! Results come back in (track, run, variant) order, whatever the thread count. The
@@ -9,10 +8,10 @@
 use lanekeep_render::{Backend, CameraConfig, Renderer};
 use lanekeep_seed as seed;
 use lanekeep_track::Track;
+use rayon::prelude::*;
 
 use crate::error::Result;
 use crate::renderers::with_renderer;
-use crate::schedule::map_longest_first;
 
 /// One run of a round.
 #[derive(Debug, Clone, Copy)]
@@ -61,10 +60,8 @@ pub fn run_round<T: Send>(
         .collect();
     let total = jobs.len() as u64;
     let done = std::sync::atomic::AtomicU64::new(0);
-    map_longest_first(
-        &jobs,
-        |job| job.track.length(),
-        |job| {
+    jobs.par_iter()
+        .map(|job| {
             let out = match camera {
                 Some((cam, backend)) => {
                     with_renderer(job.track, cam, backend, |r| run(job, Some(r)))
@@ -74,6 +71,6 @@ pub fn run_round<T: Send>(
             let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             progress(n, total);
             Ok(out)
-        },
-    )
+        })
+        .collect()
 }
