@@ -646,8 +646,7 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
     // inside the runs.
     let round = || -> Result<(f64, u64, f64, f64, f64)> {
         let t0 = Instant::now();
-        // Through the experiment's own round: the same schedule (longest first) and
-        // renderers.
+        // Through the experiment's own round: the same schedule and renderers.
         let names: Vec<(&str, &lanekeep_track::Track)> = tracks
             .iter()
             .map(|nt| (nt.stem.as_str(), &nt.track))

@@ -13,6 +13,8 @@ use std::cell::RefCell;
 use candle_core::{CpuStorage, Storage, StorageRef, Tensor};
 use rayon::prelude::*;
 
+use crate::direct;
+use crate::elu::elu_in_place;
 use crate::error::{PolicyError, Result};
 use crate::kernels::{ConvShape, ForwardFilters, conv_forward_image, linear_forward_then_bias};
 use crate::model::{FRAME_BYTES, PilotNet};
@@ -86,10 +88,19 @@ pub(crate) fn predict_cpu(net: &PilotNet, frames: &[u8]) -> Result<Vec<f32>> {
         .enumerate()
         .map(|(l, s)| ForwardFilters::new(p[2 * l], &ConvShape { n: count, ..*s }))
         .collect();
+    // One frame on a worker of a pool with threads to spare: split its convolutions
+    // (outside a pool, `rayon::join` would hand each half to the global pool's
+    // threads and wait for them).
+    let split = frames.len() == FRAME_BYTES
+        && rayon::current_thread_index().is_some()
+        && rayon::current_num_threads() > 1;
     let frame = |img: &[u8]| -> f32 {
-        SCRATCH.with(|cell| {
-            let mut guard = cell.borrow_mut();
-            let Scratch { x, acts, cols, hid } = &mut *guard;
+        // The buffers are taken out of the thread's slot for the frame and put back
+        // after it: a thread that waits in a split convolution's join may run another
+        // frame meanwhile (rayon steals work while it waits), which then grows its own.
+        let mut scratch = SCRATCH.with(|cell| std::mem::take(&mut *cell.borrow_mut()));
+        let y = {
+            let Scratch { x, acts, cols, hid } = &mut scratch;
             x.clear();
             x.extend(img.iter().map(|&v| f32::from(v) / 127.5 - 1.0));
             acts.resize_with(shapes.len(), Vec::new);
@@ -98,7 +109,11 @@ pub(crate) fn predict_cpu(net: &PilotNet, frames: &[u8]) -> Result<Vec<f32>> {
                 let y = &mut rest[0];
                 y.resize(s.y_len(), 0.0);
                 let input: &[f32] = if l == 0 { x } else { &done[l - 1] };
-                conv_forward_image(input, &filters[l], p[2 * l + 1], s, true, y, cols);
+                if split {
+                    conv_forward_image_halves(input, &filters[l], p[2 * l + 1], s, y, cols);
+                } else {
+                    conv_forward_image(input, &filters[l], p[2 * l + 1], s, true, y, cols);
+                }
             }
             let features_out: &[f32] = acts.last().map_or(&x[..], |a| &a[..]);
             let base = 2 * shapes.len();
@@ -128,11 +143,135 @@ pub(crate) fn predict_cpu(net: &PilotNet, frames: &[u8]) -> Result<Vec<f32>> {
             let mut y = [0.0f32];
             linear_forward_then_bias(input, p[last], p[last + 1], (1, width, 1), &mut y);
             y[0]
-        })
+        };
+        SCRATCH.with(|cell| *cell.borrow_mut() = scratch);
+        y
     };
     Ok(if frames.len() == FRAME_BYTES {
         vec![frame(frames)]
     } else {
         frames.par_chunks(FRAME_BYTES).map(frame).collect()
     })
+}
+
+/// One frame's convolution and ELU (`y = elu(b + conv(x, w))`), its output rows in two
+/// halves under `rayon::join`, where the layer runs on the direct kernel: a thread of
+/// the pool with nothing to do takes the second half. That happens at the end of an
+/// evaluation round, when the last run drives alone (9 runs on 2 cores: about a tenth
+/// of the round's thread time was idle); while every thread has a run, nobody steals
+/// and the calling thread does both halves itself, one after the other.
+///
+/// The same bits as [`conv_forward_image`]: output rows `r0..r1` are the convolution of
+/// input rows `r0 s..(r1 - 1) s + kh` with the same filters, and the direct kernel
+/// computes each output alone, with the filters' block length (the whole shape's); the
+/// ELU is per value.
+fn conv_forward_image_halves(
+    x_img: &[f32],
+    filters: &ForwardFilters<'_>,
+    b: &[f32],
+    s: &ConvShape,
+    y_img: &mut [f32],
+    cols: &mut Vec<f32>,
+) {
+    let oh = s.oh();
+    let ForwardFilters::Direct(f) = filters else {
+        return conv_forward_image(x_img, filters, b, s, true, y_img, cols);
+    };
+    if oh < 4 {
+        return conv_forward_image(x_img, filters, b, s, true, y_img, cols);
+    }
+    let mid = oh / 2;
+    let rows = |r0: usize, r1: usize| ConvShape {
+        h: (r1 - r0 - 1) * s.stride + s.kh,
+        ..*s
+    };
+    let (top, bottom) = (rows(0, mid), rows(mid, oh));
+    let row_in = s.w * s.c;
+    let x_top = &x_img[..top.h * row_in];
+    let x_bottom = &x_img[mid * s.stride * row_in..][..bottom.h * row_in];
+    let (y_top, y_bottom) = y_img.split_at_mut(mid * s.ow() * s.k);
+    let half = |x: &[f32], shape: &ConvShape, y: &mut [f32]| {
+        direct::conv_forward_image(x, f, b, shape, y);
+        elu_in_place(y);
+    };
+    rayon::join(
+        || half(x_top, &top, y_top),
+        || half(x_bottom, &bottom, y_bottom),
+    );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Architecture;
+
+    fn values(n: usize, seed: u32) -> Vec<f32> {
+        (0..n)
+            .map(|i| {
+                let v = (i as u32).wrapping_mul(2_654_435_761).wrapping_add(seed);
+                (v >> 8) as f32 / (1u32 << 24) as f32 - 0.5
+            })
+            .collect()
+    }
+
+    /// Split in halves or whole, on one thread or two (where the idle one takes the
+    /// second half), a layer's outputs are the same bits: for PilotNet's layers and for
+    /// shapes with odd and few output rows.
+    #[test]
+    fn a_split_convolution_gives_the_whole_ones_bits() {
+        let mut shapes = Architecture::default().conv_shapes(1);
+        shapes.push(ConvShape {
+            n: 1,
+            h: 13,
+            w: 40,
+            c: 5,
+            k: 20,
+            kh: 3,
+            kw: 3,
+            stride: 2,
+        });
+        shapes.push(ConvShape {
+            n: 1,
+            h: 9,
+            w: 30,
+            c: 4,
+            k: 16,
+            kh: 3,
+            kw: 5,
+            stride: 1,
+        });
+        let mut direct_layers = 0;
+        for (i, s) in shapes.iter().enumerate() {
+            let x = values(s.x_len(), i as u32);
+            let w: Vec<f32> = values(s.w_len(), 77 + i as u32)
+                .iter()
+                .map(|v| v * 0.2)
+                .collect();
+            let b = values(s.k, 5 + i as u32);
+            let filters = ForwardFilters::new(&w, &ConvShape { n: 1, ..*s });
+            direct_layers += usize::from(matches!(filters, ForwardFilters::Direct(_)));
+            let mut whole = vec![0.0; s.y_len()];
+            conv_forward_image(&x, &filters, &b, s, true, &mut whole, &mut Vec::new());
+            for threads in [1, 2] {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                let mut halves = vec![0.0; s.y_len()];
+                pool.install(|| {
+                    conv_forward_image_halves(&x, &filters, &b, s, &mut halves, &mut Vec::new());
+                });
+                let bits = |v: &[f32]| v.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&halves), bits(&whole), "{s:?} on {threads} thread(s)");
+            }
+        }
+        if crate::direct::cpu_has_avx2_fma() {
+            // conv1, conv2 and the two made-up shapes take the direct kernel, so the
+            // split ran.
+            assert!(
+                direct_layers >= 3,
+                "{direct_layers} layers on the direct kernel"
+            );
+        }
+    }
 }

@@ -414,6 +414,18 @@ fn a_frames_output_is_the_same_alone_and_in_any_batch() {
         .chunks_exact(FRAME_BYTES)
         .map(|x| net.predict(x).unwrap()[0].to_bits())
         .collect();
+    // Alone on a worker of a pool with a thread to spare, a frame's convolutions are
+    // split in halves between them.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let alone_split: Vec<u32> = pool.install(|| {
+        f.chunks_exact(FRAME_BYTES)
+            .map(|x| net.predict(x).unwrap()[0].to_bits())
+            .collect()
+    });
+    assert_eq!(alone_split, alone, "one frame at a time on a pool of 2");
     for n in [9, 16, 50] {
         for threads in [1, 2] {
             let pool = rayon::ThreadPoolBuilder::new()
