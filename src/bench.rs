@@ -604,7 +604,9 @@ struct LoopBench {
     real_time_factor_batched: f64,
     /// Where a decision's thread time goes in the (unbatched) round: inside the
     /// network's batch-1 call; in the runs outside it (camera, physics, expert); and
-    /// idle (threads with no run left while the round's last runs finish). Each is
+    /// idle (threads with no run left while the round's last runs finish; this
+    /// includes the halves of those runs' convolutions such a thread takes over, see
+    /// `lanekeep_policy`'s `infer.rs`). Each is
     /// summed over the round's threads per decision, the median of repeats (in each
     /// repeat the three add up to its `ms_per_decision`; their medians nearly do).
     infer_ms_per_decision: f64,
