@@ -215,21 +215,24 @@ mod tests {
     }
 
     /// Split in halves or whole, on one thread or two (where the idle one takes the
-    /// second half), a layer's outputs are the same bits: for PilotNet's layers and for
-    /// shapes with odd and few output rows.
+    /// second half), a layer's outputs are the same bits: for PilotNet's layers (conv3
+    /// and conv4 take gemm one frame at a time, so they are not split) and for shapes
+    /// with odd and few output rows.
     #[test]
     fn a_split_convolution_gives_the_whole_ones_bits() {
         let mut shapes = Architecture::default().conv_shapes(1);
+        // Four output rows (the fewest that split), 41 columns.
         shapes.push(ConvShape {
             n: 1,
-            h: 13,
-            w: 40,
+            h: 9,
+            w: 84,
             c: 5,
             k: 20,
             kh: 3,
             kw: 3,
             stride: 2,
         });
+        // Seven output rows: halves of three and four.
         shapes.push(ConvShape {
             n: 1,
             h: 9,
@@ -269,7 +272,7 @@ mod tests {
             // conv1, conv2 and the two made-up shapes take the direct kernel, so the
             // split ran.
             assert!(
-                direct_layers >= 3,
+                direct_layers >= 4,
                 "{direct_layers} layers on the direct kernel"
             );
         }
