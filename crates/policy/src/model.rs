@@ -455,7 +455,10 @@ impl PilotNet {
     /// reductions by the batch size, which moves the last bits.
     ///
     /// On the CPU the frames go through the `infer` module (buffers kept per thread, no
-    /// tensors), which gives candle's forward pass on each frame alone to the bit.
+    /// tensors), which gives candle's forward pass on each frame alone to the bit. A
+    /// batch's frames spread over the caller's rayon pool; a single frame called from a
+    /// worker of a pool with more than one thread has its largest convolutions split in
+    /// two halves that an idle worker may take (the same bits).
     pub fn predict(&self, frames: &[u8]) -> Result<Vec<f32>> {
         check_frames(frames)?;
         if self.device.is_cpu() {
