@@ -88,12 +88,7 @@ pub(crate) fn predict_cpu(net: &PilotNet, frames: &[u8]) -> Result<Vec<f32>> {
         .enumerate()
         .map(|(l, s)| ForwardFilters::new(p[2 * l], &ConvShape { n: count, ..*s }))
         .collect();
-    // One frame on a worker of a pool with threads to spare: split its convolutions
-    // (outside a pool, `rayon::join` would hand each half to the global pool's
-    // threads and wait for them).
-    let split = frames.len() == FRAME_BYTES
-        && rayon::current_thread_index().is_some()
-        && rayon::current_num_threads() > 1;
+    let split = splits(frames.len());
     let frame = |img: &[u8]| -> f32 {
         // The buffers are taken out of the thread's slot for the frame and put back
         // after it: a thread that waits in a split convolution's join may run another
@@ -173,31 +168,55 @@ fn conv_forward_image_halves(
     y_img: &mut [f32],
     cols: &mut Vec<f32>,
 ) {
-    let oh = s.oh();
-    let ForwardFilters::Direct(f) = filters else {
+    let (ForwardFilters::Direct(f), Some([top, bottom])) = (filters, row_halves(s)) else {
         return conv_forward_image(x_img, filters, b, s, true, y_img, cols);
     };
-    if oh < 4 {
-        return conv_forward_image(x_img, filters, b, s, true, y_img, cols);
-    }
-    let mid = oh / 2;
-    let rows = |r0: usize, r1: usize| ConvShape {
-        h: (r1 - r0 - 1) * s.stride + s.kh,
-        ..*s
-    };
-    let (top, bottom) = (rows(0, mid), rows(mid, oh));
-    let row_in = s.w * s.c;
-    let x_top = &x_img[..top.h * row_in];
-    let x_bottom = &x_img[mid * s.stride * row_in..][..bottom.h * row_in];
-    let (y_top, y_bottom) = y_img.split_at_mut(mid * s.ow() * s.k);
+    let x_top = &x_img[top.x_start..][..top.shape.x_len()];
+    let x_bottom = &x_img[bottom.x_start..][..bottom.shape.x_len()];
+    let (y_top, y_bottom) = y_img.split_at_mut(bottom.y_start);
     let half = |x: &[f32], shape: &ConvShape, y: &mut [f32]| {
         direct::conv_forward_image(x, f, b, shape, y);
         elu_in_place(y);
     };
     rayon::join(
-        || half(x_top, &top, y_top),
-        || half(x_bottom, &bottom, y_bottom),
+        || half(x_top, &top.shape, y_top),
+        || half(x_bottom, &bottom.shape, y_bottom),
     );
+}
+
+/// Whether `predict` splits a call of `frames` bytes: one frame, on a worker of a pool
+/// with more than one thread (outside a pool, `rayon::join` would hand each half to the
+/// global pool's threads and wait for them).
+fn splits(frames: usize) -> bool {
+    frames == FRAME_BYTES
+        && rayon::current_thread_index().is_some()
+        && rayon::current_num_threads() > 1
+}
+
+/// One half of a split convolution: the shape of its input rows, where they start in
+/// the image and where its outputs start in the image's output.
+struct Half {
+    shape: ConvShape,
+    x_start: usize,
+    y_start: usize,
+}
+
+/// Output rows `0..oh / 2` and `oh / 2..oh` of one image of `s`, as convolutions of their
+/// own input rows (`r0 s..(r1 - 1) s + kh`); `None` below four output rows.
+fn row_halves(s: &ConvShape) -> Option<[Half; 2]> {
+    let oh = s.oh();
+    if s.n != 1 || oh < 4 {
+        return None;
+    }
+    let half = |r0: usize, r1: usize| Half {
+        shape: ConvShape {
+            h: (r1 - r0 - 1) * s.stride + s.kh,
+            ..*s
+        },
+        x_start: r0 * s.stride * s.w * s.c,
+        y_start: r0 * s.ow() * s.k,
+    };
+    Some([half(0, oh / 2), half(oh / 2, oh)])
 }
 
 #[cfg(test)]
@@ -243,7 +262,7 @@ mod tests {
             kw: 5,
             stride: 1,
         });
-        let mut direct_layers = 0;
+        let (mut direct_layers, mut split_layers) = (0, 0);
         for (i, s) in shapes.iter().enumerate() {
             let x = values(s.x_len(), i as u32);
             let w: Vec<f32> = values(s.w_len(), 77 + i as u32)
@@ -255,6 +274,20 @@ mod tests {
             direct_layers += usize::from(matches!(filters, ForwardFilters::Direct(_)));
             let mut whole = vec![0.0; s.y_len()];
             conv_forward_image(&x, &filters, &b, s, true, &mut whole, &mut Vec::new());
+            let bits = |v: &[f32]| v.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            // The halves cover the output rows, and each alone gives its rows' bits.
+            if let (ForwardFilters::Direct(f), Some([top, bottom])) = (&filters, row_halves(s)) {
+                split_layers += 1;
+                assert_eq!(top.shape.oh() + bottom.shape.oh(), s.oh(), "{s:?}");
+                assert_eq!((top.x_start, top.y_start), (0, 0));
+                for h in [&top, &bottom] {
+                    let mut y = vec![0.0; h.shape.y_len()];
+                    let x = &x[h.x_start..][..h.shape.x_len()];
+                    direct::conv_forward_image(x, f, &b, &h.shape, &mut y);
+                    elu_in_place(&mut y);
+                    assert_eq!(bits(&y), bits(&whole[h.y_start..][..y.len()]), "{s:?}");
+                }
+            }
             for threads in [1, 2] {
                 let pool = rayon::ThreadPoolBuilder::new()
                     .num_threads(threads)
@@ -264,17 +297,43 @@ mod tests {
                 pool.install(|| {
                     conv_forward_image_halves(&x, &filters, &b, s, &mut halves, &mut Vec::new());
                 });
-                let bits = |v: &[f32]| v.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
                 assert_eq!(bits(&halves), bits(&whole), "{s:?} on {threads} thread(s)");
             }
         }
         if crate::direct::cpu_has_avx2_fma() {
-            // conv1, conv2 and the two made-up shapes take the direct kernel, so the
-            // split ran.
+            // conv1, conv2 and the two made-up shapes take the direct kernel and split.
             assert!(
-                direct_layers >= 4,
-                "{direct_layers} layers on the direct kernel"
+                direct_layers >= 4 && split_layers == direct_layers,
+                "{direct_layers} layers on the direct kernel, {split_layers} split"
             );
         }
+    }
+
+    /// A lone frame is split on a worker of a pool of two, and nowhere else: not in a
+    /// pool of one, not outside a pool, not in a batch.
+    #[test]
+    fn only_a_lone_frame_on_a_pool_with_a_spare_thread_is_split() {
+        let pool = |n| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .unwrap()
+        };
+        assert!(pool(2).install(|| splits(FRAME_BYTES)));
+        assert!(!pool(2).install(|| splits(2 * FRAME_BYTES)));
+        assert!(!pool(1).install(|| splits(FRAME_BYTES)));
+        assert!(!splits(FRAME_BYTES));
+        let below = ConvShape {
+            n: 1,
+            h: 7,
+            w: 40,
+            c: 3,
+            k: 16,
+            kh: 3,
+            kw: 3,
+            stride: 2,
+        };
+        assert_eq!(below.oh(), 3);
+        assert!(row_halves(&below).is_none());
     }
 }
