@@ -43,9 +43,13 @@ echo "== cargo build (fuzz targets: ${targets[*]})"
 RUSTC_WRAPPER="$PWD/instrument.sh" cargo build --locked -p lanekeep-fuzz --bins "${overrides[@]}"
 bin=../target/debug
 scratch=../target/fuzz-corpus
+# A target that needs files (the manifest's) writes them under the temporary folder: this
+# one, emptied after each target, so no run leaves a folder behind in /tmp.
+export TMPDIR="$PWD/$scratch/tmp"
 status=0
 for t in "${targets[@]}"; do
-  mkdir -p "$scratch/$t" "artifacts/$t"
+  rm -rf "$TMPDIR"
+  mkdir -p "$scratch/$t" "artifacts/$t" "$TMPDIR"
   if [[ -d "slow/$t" ]]; then
     echo "== $t on the inputs that were once slow (slow/$t/)"
     if ! "$bin/$t" -timeout=5 -rss_limit_mb=2048 -malloc_limit_mb=1024 slow/"$t"/* \
@@ -76,4 +80,5 @@ for t in "${targets[@]}"; do
     grep -E "^INFO: Loaded [0-9]+ modules|^stat::(number_of_executed_units|peak_rss_mb)|^#[0-9]+ +DONE" "$log" || true
   fi
 done
+rm -rf "$TMPDIR"
 exit "$status"

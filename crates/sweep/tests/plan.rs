@@ -11,14 +11,33 @@ fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
-fn tmp(name: &str) -> PathBuf {
+/// An empty scratch folder, removed with everything in it when dropped (a test that
+/// passes leaves nothing in the temporary folder; one that panics still removes it).
+struct Scratch(PathBuf);
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn tmp(name: &str) -> Scratch {
     let d = std::env::temp_dir().join(format!("lanekeep-sweep-plan-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
-    d
+    Scratch(d)
 }
 
-/// Parses `text` as the sweep file `DIR/name.toml` (written there, for `config = ...`).
+/// Parses `text` as the sweep file `DIR/name.toml` (written there, for `config = ...`);
+/// the folder is gone once it returns.
 fn parse(name: &str, text: &str) -> lanekeep_sweep::Result<SweepSpec> {
     let dir = tmp(name);
     let path = dir.join(format!("{name}.toml"));
