@@ -578,6 +578,33 @@ pub(crate) mod tests {
         }
     }
 
+    /// The kernels run the widest vectors the CPU has: where the kernel's own
+    /// `/proc/cpuinfo` lists AVX-512F (a source apart from `std`'s detection), `best` is
+    /// the AVX-512 kernel (picking AVX2 there gives the same bits at half the speed, so
+    /// no bit test would notice); where it lists no AVX-512F, AVX2.
+    #[test]
+    fn the_widest_kernel_the_cpu_has_is_the_one_used() {
+        let Ok(info) = std::fs::read_to_string("/proc/cpuinfo") else {
+            eprintln!("no /proc/cpuinfo here: the choice is not checked");
+            return;
+        };
+        let Some(flags) = info.lines().find(|l| l.starts_with("flags")) else {
+            eprintln!("/proc/cpuinfo lists no flags here: the choice is not checked");
+            return;
+        };
+        let has = |f: &str| flags.split_whitespace().any(|w| w == f);
+        if !(has("avx2") && has("fma")) {
+            eprintln!("no AVX2 and FMA here: no direct kernel runs");
+            return;
+        }
+        let want = if has("avx512f") {
+            Isa::Avx512
+        } else {
+            Isa::Avx2
+        };
+        assert_eq!(Isa::best(), want, "cpuinfo's flags: {flags}");
+    }
+
     /// A block length other than gemm's changes the bits: the probe can tell them
     /// apart, so the block length it keeps is gemm's, not the first it tried.
     #[test]
