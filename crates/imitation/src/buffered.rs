@@ -5,7 +5,9 @@
 //! depends on the budget. So a run driven with more budget than it turns out to have
 //! (driven ahead of its turn, before the runs before it have said how many samples they
 //! kept) is, cut to its first `b` samples and to the time of the decision after the
-//! `b`-th, the run the budget `b` would have given, bit for bit.
+//! `b`-th, the run the budget `b` would have given, bit for bit. The same holds for a run
+//! whose budget shrank while it drove ([`crate::budget`]): it never shrinks below `b`, so
+//! the run drove at least as far.
 
 use crate::dataset::{DatasetWriter, SampleMeta};
 use crate::error::Result;

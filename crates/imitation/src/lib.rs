@@ -15,12 +15,14 @@
 //!   steering perturbations that provoke the expert's interventions there.
 //! - [`supervise`]: the policy at the wheel under that rule, with a camera, counting
 //!   takeovers.
-//! - [`buffered`] and [`turns`]: a collection's runs driven side by side on free threads,
-//!   ahead of their turn, and cut to the budget their turn leaves, so that the data is
-//!   that of one run after the other.
+//! - [`buffered`], [`budget`] and [`turns`]: a collection's runs driven side by side on
+//!   free threads, ahead of their turn, stopped once the runs before them fill the
+//!   budget, and cut to the budget their turn leaves, so that the data is that of one run
+//!   after the other.
 //! - [`experiment`]: the whole study: base model, iterations of collection, training and
 //!   evaluation per algorithm, resumable state and `results.json`.
 
+pub mod budget;
 pub mod buffered;
 pub mod camera_loop;
 pub mod classifier;
@@ -40,6 +42,7 @@ pub mod safety;
 pub mod supervise;
 pub mod turns;
 
+pub use budget::Budget;
 pub use buffered::BufferedRun;
 pub use camera_loop::{camera_pose, drive_with_camera, drive_with_camera_from};
 pub use classifier::{SafetyClassifier, safety_targets, train_classifier};

@@ -6,6 +6,7 @@ use lanekeep_render::{Image, Renderer};
 use lanekeep_sim::{Driver, Observation, PurePursuit, RunRecord, SimConfig};
 use lanekeep_track::Track;
 
+use crate::budget::Budget;
 use crate::buffered::BufferedRun;
 use crate::camera_loop::drive_with_camera_from;
 use crate::classifier::SafetyClassifier;
@@ -182,8 +183,8 @@ pub struct CollectPlan {
     pub iteration: u32,
     /// Run number for provenance.
     pub run: u32,
-    /// Stop once this run has added this many samples.
-    pub budget: u64,
+    /// Stop once this run has kept as many samples as this leaves open.
+    pub budget: Budget,
     /// Start at this arc length (0: the route start).
     pub start_s: f64,
     /// End the run once the car passes this arc length (`None`: drive to the end).
@@ -204,11 +205,12 @@ pub struct Watch<'a> {
 
 impl CollectPlan {
     /// Called first at every decision of a collection run: whether the run stops here,
-    /// its budget full or past `stop_s`. It is the only place the budget acts, which is
-    /// what lets a run driven with more budget be cut to less ([`BufferedRun::cut_to`]).
+    /// what its budget leaves open now kept, or past `stop_s`. It is the only place the
+    /// budget acts, which is what lets a run driven with more budget be cut to less
+    /// ([`BufferedRun::cut_to`]).
     pub fn stops_at(&self, obs: &Observation<'_>, kept: &mut BufferedRun) -> bool {
         kept.decision(obs.time_s);
-        kept.len() >= self.budget || self.stop_s.is_some_and(|stop| obs.frenet.s > stop)
+        kept.len() >= self.budget.now() || self.stop_s.is_some_and(|stop| obs.frenet.s > stop)
     }
 
     /// The provenance of a sample kept at `obs`, labelled with the expert's command.
@@ -238,10 +240,11 @@ impl CollectPlan {
 
 /// SafeDAgger's collection: drives `policy` under the safety rule and keeps the frames
 /// where the expert is in control (each takeover's trigger frame included: the expert's
-/// command is applied there), labelled with the expert's command, until `plan.budget`
-/// samples are kept. Returns the run and its samples, held in memory for the caller to
-/// write ([`BufferedRun::write`]); the [`BufferedRun`] can also give the run a smaller
-/// budget would have (a run driven ahead of its turn, with the budget still open then).
+/// command is applied there), labelled with the expert's command, until it has kept
+/// the samples `plan.budget` leaves open. Returns the run and its samples, held in memory
+/// for the caller to write ([`BufferedRun::write`]); the [`BufferedRun`] can also give the
+/// run a smaller budget would have (a run driven ahead of its turn, with the budget still
+/// open then).
 pub fn collect_supervised(
     track: &Track,
     cfg: &SimConfig,

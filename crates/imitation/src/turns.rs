@@ -7,21 +7,25 @@
 //! comes, `take` gets it with that budget and cuts it to it (see
 //! [`crate::buffered::BufferedRun`]); a run that failed with more budget than its turn
 //! leaves is driven again with the budget of its turn (with less, it may have stopped
-//! before it failed). Runs that finish after the budget is full are dropped.
+//! before it failed). While a run drives, the budget it sees shrinks as the runs before
+//! it are taken ([`Budget::now`]): once the budget is full, the runs still in flight stop
+//! at their next decision, and are dropped.
 //!
 //! As many runs are in flight as the pool has threads; while they run, the pool is not
 //! re-sized, so when [`EpochPool::threads`] grows (another lane finished), no new run
 //! starts until those in flight are done, and the next ones go in the larger pool.
 
 use std::collections::BTreeMap;
-use std::sync::{Mutex, MutexGuard, PoisonError};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 
 use lanekeep_policy::EpochPool;
 
+use crate::budget::Budget;
 use crate::error::{ImitationError, Result};
 
-/// Drives run `number` (from 1) with `open` budget left.
-pub type Drive<'a, R> = dyn Fn(u32, u64) -> Result<R> + Sync + 'a;
+/// Drives run `number` (from 1) with the budget left open for it.
+pub type Drive<'a, R> = dyn Fn(u32, Budget) -> Result<R> + Sync + 'a;
 
 /// Takes run `number` in its turn with `left` budget: returns the budget it used (at
 /// most `left`).
@@ -47,6 +51,9 @@ struct Shared<'a, 't, R> {
     state: Mutex<State<'t, R>>,
     runs: u32,
     budget: u64,
+    /// The budget open to the next run in turn (`budget` less what the runs taken used;
+    /// 0 once a run failed): what the runs in flight see shrink.
+    open_now: Arc<AtomicU64>,
     drive: &'a Drive<'a, R>,
     pool: &'a (dyn EpochPool + Sync),
 }
@@ -61,8 +68,18 @@ impl<'t, R> Shared<'_, 't, R> {
         s.failed.is_none() && s.used < self.budget && s.next <= self.runs
     }
 
-    /// Takes the runs whose turn has come, in order.
+    /// Takes the runs whose turn has come, in order, and tells the runs in flight what
+    /// is open now.
     fn take_ready(&self, s: &mut State<'t, R>) {
+        self.take_in_turn(s);
+        let open = match s.failed {
+            Some(_) => 0,
+            None => self.budget.saturating_sub(s.used),
+        };
+        self.open_now.store(open, Ordering::Relaxed);
+    }
+
+    fn take_in_turn(&self, s: &mut State<'t, R>) {
         loop {
             if s.failed.is_some() || s.used >= self.budget {
                 s.ready.clear();
@@ -74,7 +91,7 @@ impl<'t, R> Shared<'_, 't, R> {
             };
             let left = self.budget - s.used;
             let run = match run {
-                Err(_) if left < driven_with => (self.drive)(number, left),
+                Err(_) if left < driven_with => (self.drive)(number, Budget::fixed(left)),
                 run => run,
             };
             match run.and_then(|r| (s.take)(number, left, r)) {
@@ -110,7 +127,7 @@ fn start<'scope, 't, R: Send>(
         s.next += 1;
         s.in_flight += 1;
         scope.spawn(move |scope| {
-            let run = (shared.drive)(number, open);
+            let run = (shared.drive)(number, Budget::shared(open, &shared.open_now));
             let mut s = shared.lock();
             s.in_flight -= 1;
             s.ready.insert(number, (open, run));
@@ -142,6 +159,7 @@ pub fn in_turn<R: Send>(
         }),
         runs,
         budget,
+        open_now: Arc::new(AtomicU64::new(budget)),
         drive,
         pool,
     };
@@ -175,13 +193,14 @@ mod tests {
     use lanekeep_policy::CallersPool;
 
     /// A made-up run `n`: with no budget limit it would use `n % 4 + 1`; with `open`
-    /// budget it uses at most that. Run 5 fails unless its budget stops it first.
-    fn drive(n: u32, open: u64) -> Result<(u32, u64)> {
+    /// budget it uses at most what is open when it ends. Run 5 fails unless its budget
+    /// stops it first.
+    fn drive(n: u32, open: Budget) -> Result<(u32, u64)> {
         let wants = u64::from(n % 4 + 1);
-        if n == 5 && open > 1 {
+        if n == 5 && open.now() > 1 {
             return Err(ImitationError::setting("run", "five failed"));
         }
-        Ok((n, wants.min(open)))
+        Ok((n, wants.min(open.now())))
     }
 
     fn one_after_the_other(runs: u32, budget: u64) -> (Result<u32>, Vec<(u32, u64)>) {
@@ -191,7 +210,7 @@ mod tests {
             if used >= budget {
                 break;
             }
-            match drive(n, budget - used) {
+            match drive(n, Budget::fixed(budget - used)) {
                 Ok(r) => {
                     used += r.1;
                     out.push(r);
@@ -249,7 +268,7 @@ mod tests {
         use std::time::{Duration, Instant};
         let second_started = AtomicBool::new(false);
         let saw_second = AtomicBool::new(false);
-        let drive = |n: u32, open: u64| -> Result<u64> {
+        let drive = |n: u32, open: Budget| -> Result<u64> {
             if n == 2 {
                 second_started.store(true, Ordering::SeqCst);
             }
@@ -262,7 +281,7 @@ mod tests {
                 }
                 saw_second.store(second_started.load(Ordering::SeqCst), Ordering::SeqCst);
             }
-            Ok(open.min(1))
+            Ok(open.now().min(1))
         };
         let taken = crate::lanes::in_pool(2, || {
             in_turn(4, 10, &CallersPool, &drive, &mut |_, _, used| Ok(used))
@@ -271,6 +290,51 @@ mod tests {
         assert!(
             saw_second.load(Ordering::SeqCst),
             "run 2 did not start while run 1 ran"
+        );
+    }
+
+    /// Run 2 is driven beside run 1, which fills the budget: run 2 sees nothing left
+    /// open while it is still driving (it waits up to 10 s for that), so it stops instead
+    /// of driving on to be dropped; one run is taken.
+    #[test]
+    fn a_run_in_flight_sees_the_budget_close_when_the_runs_before_it_fill_it() {
+        use std::sync::atomic::AtomicBool;
+        use std::time::{Duration, Instant};
+        let second_started = AtomicBool::new(false);
+        let saw_closed = AtomicBool::new(false);
+        let wait = |done: &dyn Fn() -> bool| {
+            let t0 = Instant::now();
+            while !done() && t0.elapsed() < Duration::from_secs(10) {
+                std::thread::yield_now();
+            }
+            done()
+        };
+        let drive = |n: u32, open: Budget| -> Result<u64> {
+            match n {
+                1 => {
+                    wait(&|| second_started.load(Ordering::SeqCst));
+                    Ok(open.now())
+                }
+                _ => {
+                    assert_eq!(open.at_start(), 3, "run {n} starts with the whole budget");
+                    second_started.store(true, Ordering::SeqCst);
+                    saw_closed.store(wait(&|| open.now() == 0), Ordering::SeqCst);
+                    Ok(open.now().min(1))
+                }
+            }
+        };
+        let mut taken = Vec::new();
+        let runs = crate::lanes::in_pool(2, || {
+            in_turn(3, 3, &CallersPool, &drive, &mut |n, left, used| {
+                taken.push((n, left, used));
+                Ok(used)
+            })
+        });
+        assert_eq!(runs.unwrap(), 1);
+        assert_eq!(taken, [(1, 3, 3)]);
+        assert!(
+            saw_closed.load(Ordering::SeqCst),
+            "run 2 drove on after run 1 had filled the budget"
         );
     }
 }

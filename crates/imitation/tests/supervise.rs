@@ -97,7 +97,7 @@ fn a_pilotnet_drives_from_camera_frames() {
 #[test]
 fn collection_keeps_expert_frames_and_takeover_triggers_as_the_experts() {
     use lanekeep_imitation::{
-        CollectPlan, Controller, Dataset, DatasetWriter, FrameShape, collect_supervised,
+        Budget, CollectPlan, Controller, Dataset, DatasetWriter, FrameShape, collect_supervised,
         supervise::Watch,
     };
     let safety = SafetyConfig::default();
@@ -123,7 +123,7 @@ fn collection_keeps_expert_frames_and_takeover_triggers_as_the_experts() {
         track_name: "short_curves".into(),
         iteration: 2,
         run: 1,
-        budget: 1000,
+        budget: Budget::fixed(1000),
         start_s: 0.0,
         stop_s: None,
     };
@@ -164,7 +164,10 @@ fn collection_keeps_expert_frames_and_takeover_triggers_as_the_experts() {
         },
     )
     .unwrap();
-    let small = CollectPlan { budget: 5, ..plan };
+    let small = CollectPlan {
+        budget: Budget::fixed(5),
+        ..plan
+    };
     let (_, kept) =
         collect_supervised(&t, &cfg, 3, &mut r, &mut Constant(0.15), watch, &small).unwrap();
     kept.write(&mut w2).unwrap();

@@ -20,6 +20,7 @@ use lanekeep_sim::{Driver, Mixture, PurePursuit};
 use super::config::{Algorithm, ExperimentConfig};
 use super::results::{Phase, RunResult};
 use super::workers::{NamedTrack, with_renderer};
+use crate::budget::Budget;
 use crate::buffered::BufferedRun;
 use crate::classifier::SafetyClassifier;
 use crate::dataset::{Controller, DatasetWriter};
@@ -172,8 +173,9 @@ pub fn collect(
         runs: 0,
         simulated_s: 0.0,
     };
-    // Run `number` (from 1) of the collection, driven with `budget` samples still open.
-    let drive = |number: u32, budget: u64| -> Result<BufferedRun> {
+    // Run `number` (from 1) of the collection, driven with the samples `budget` leaves
+    // open.
+    let drive = |number: u32, budget: Budget| -> Result<BufferedRun> {
         let leg = legs[(number - 1) as usize % legs.len()];
         let nt = &tracks[leg.track];
         if !nt.is_training() {
@@ -236,9 +238,10 @@ pub fn collect(
         })
     };
     // Runs are driven as many at a time as the pool has threads (one at a time while
-    // other lanes are busy), ahead of their turn, and each is cut to the budget its turn
-    // leaves (see [`crate::turns`]): the samples, runs and simulated time of one run
-    // after the other, whatever the threads.
+    // other lanes are busy), ahead of their turn, stopped once the runs before them fill
+    // the budget, and each is cut to the budget its turn leaves (see [`crate::turns`]):
+    // the samples, runs and simulated time of one run after the other, whatever the
+    // threads.
     in_turn(
         c.max_runs,
         c.budget,
