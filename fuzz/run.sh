@@ -68,7 +68,10 @@ for t in "${targets[@]}"; do
       -malloc_limit_mb=1024 -max_len=65536 -timeout=10 -print_final_stats=1 \
       "$scratch/$t" ${seeds[$t]} >"$log" 2>&1; then
     tail -40 "$log" >&2
-    echo "fuzz target $t failed; the input is in fuzz/artifacts/$t/" >&2
+    # Each run draws a fresh seed (a new path through the inputs every CI run); the seed
+    # reruns this one, from the same corpus, with -seed=N.
+    seed=$(grep -m1 -o 'Seed: [0-9]*' "$log" || echo "Seed: unknown")
+    echo "fuzz target $t failed ($seed); the input is in fuzz/artifacts/$t/" >&2
     status=1
   elif ! grep -qE "^INFO: Loaded [0-9]+ modules +\([1-9][0-9]* inline 8-bit counters\)" "$log"; then
     # Without coverage counters libFuzzer still runs, blind, and exits 0: that is a failure
