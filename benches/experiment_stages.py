@@ -2,7 +2,8 @@
 """Two lanekeep binaries on one experiment preset, alternating, side by side.
 
 For each round and binary: the wall time, each stage's sum over the iterations
-(collect, train, Fisher, evaluate, as results.json records them) and every later
+(collect, train, Fisher, evaluate, as results.json records them; iteration 1's
+shared collection counted once) and every later
 iteration's collection (where one algorithm may run alone); then whether the two
 binaries' results.json are equal once the wall-clock fields are removed. Only the
 standard library; only ratios from one window mean anything on a shared machine.
@@ -40,6 +41,10 @@ def run(binary, preset, out):
     results = json.loads((out / "results.json").read_text())
     its = results["iterations"]
     sums = {k: sum(i["timing"][k] for i in its) for k in ("collect_s", "train_s", "fisher_s", "eval_s")}
+    # Iteration 1's shared collection is quoted by every algorithm that shares it, and ran
+    # once: count it once.
+    shared = [i["timing"]["collect_s"] for i in its if i["timing"].get("collect_shared")]
+    sums["collect_s"] -= sum(shared[1:])
     later = [(i["algorithm"], i["iteration"], i["timing"]["collect_s"]) for i in its if i["iteration"] > 1]
     return wall, sums, later, without_timing(results)
 

@@ -125,6 +125,23 @@ fn every_algorithm_iterates_never_on_the_test_track_and_resume_equals_uninterrup
     };
     assert_eq!(first(Algorithm::Naive), first(Algorithm::EwcSdRehearsal));
     assert_ne!(first(Algorithm::Naive).0, first(Algorithm::Dagger).0);
+    // That data is collected once: every sharer's iteration 1 is a copy of the shared
+    // folder's, and quotes its one collection.
+    let shared = files(&ExperimentDir(&whole).shared_collection_data());
+    assert!(shared.iter().any(|(name, _)| name == "labels.csv"));
+    let firsts: Vec<_> = a.iterations.iter().filter(|i| i.iteration == 1).collect();
+    for it in &firsts {
+        let alg = it.algorithm;
+        assert_eq!(
+            it.timing.collect_shared,
+            alg.shares_first_collection(),
+            "{alg:?}"
+        );
+        if alg.shares_first_collection() {
+            assert_eq!(files(&ExperimentDir(&whole).stage(alg, 1).data()), shared);
+            assert_eq!(it.timing.collect_s, firsts[0].timing.collect_s, "{alg:?}");
+        }
+    }
     // DAgger keeps frames at a stride that spreads its budget over the failing tracks.
     let dagger = Dataset::open(&ExperimentDir(&whole).stage(Algorithm::Dagger, 1).data()).unwrap();
     let first_run: Vec<u64> = dagger
@@ -153,15 +170,48 @@ fn every_algorithm_iterates_never_on_the_test_track_and_resume_equals_uninterrup
     assert!(base.samples().iter().all(|s| s.track == "short_curves"));
     held_out_is_held_out(&whole, &cfg, &a);
 
-    // Killed after one iteration, and mid-way through the second (a partial folder left
+    // Killed while collecting iteration 1's shared data (its folder left without its
+    // state), after one iteration, and mid-way through the second (a partial folder left
     // behind), then resumed: the same results, bit for bit.
     let killed = tmp("killed");
+    let none = RunOptions {
+        progress: &|_| {},
+        stop_after: Some(0),
+        part: Part::All,
+    };
+    let start = run_experiment(&killed, &cfg, Mode::Fresh, &none).unwrap();
+    assert!(start.iterations.is_empty());
+    let layout = ExperimentDir(&killed);
+    // A state that does not match the data is refused, named.
+    let state = layout.shared_collection_state();
+    let text = std::fs::read_to_string(&state).unwrap();
+    let (samples, runs) = (firsts[0].samples, firsts[0].collection_runs);
+    assert!(text.contains(&format!("\"samples\": {samples}")), "{text}");
+    std::fs::write(
+        &state,
+        text.replace(&format!("\"samples\": {samples}"), "\"samples\": 999"),
+    )
+    .unwrap();
+    let err = run_experiment(&killed, &cfg, Mode::Resume, &none)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("shared-iter-01/state.json") && err.contains("says 999 samples"),
+        "{err}"
+    );
+    assert!(runs >= 1);
+    std::fs::remove_file(&state).unwrap();
+    std::fs::write(
+        layout.shared_collection_data().join("labels.csv"),
+        "half a file",
+    )
+    .unwrap();
     let once = RunOptions {
         progress: &|_| {},
         stop_after: Some(1),
         part: Part::All,
     };
-    let partial = run_experiment(&killed, &cfg, Mode::Fresh, &once).unwrap();
+    let partial = run_experiment(&killed, &cfg, Mode::Resume, &once).unwrap();
     assert!(partial.iterations.iter().all(|i| i.iteration == 1));
     let junk = killed.join("algorithms/naive/iter-02.partial/data");
     std::fs::create_dir_all(&junk).unwrap();
@@ -457,7 +507,7 @@ fn collect_into(
         collect(
             cfg,
             tracks,
-            a,
+            Some(a),
             2,
             net,
             beta,

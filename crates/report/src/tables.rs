@@ -282,6 +282,7 @@ pub fn cost_table(r: &Results) -> Table {
         "kept_examples",
         "kept_bytes",
         "ewc_bytes",
+        "collect_shared",
     ]
     .map(String::from)
     .to_vec();
@@ -297,7 +298,11 @@ pub fn cost_table(r: &Results) -> Table {
                 x.epochs.to_string(),
                 format!("{:.1}", t.train_s),
                 format!("{:.2}", t.fisher_s),
-                format!("{:.1}", t.collect_s),
+                format!(
+                    "{:.1}{}",
+                    t.collect_s,
+                    if t.collect_shared { " (shared)" } else { "" }
+                ),
                 format!("{:.1}", t.eval_s),
                 x.kept_examples.to_string(),
                 mib(x.kept_bytes),
@@ -315,15 +320,23 @@ pub fn cost_table(r: &Results) -> Table {
                 x.kept_examples.to_string(),
                 x.kept_bytes.to_string(),
                 x.ewc_bytes.to_string(),
+                t.collect_shared.to_string(),
             ]);
         }
     }
+    let mut markdown = md_table(
+        "## Cost per iteration: time, and the data kept for the next iterations",
+        &header,
+        &rows,
+    );
+    if r.iterations.iter().any(|x| x.timing.collect_shared) {
+        markdown.push_str(
+            "\nCollect (s) \"(shared)\": iteration 1's data, the same for every SafeDAgger-style \
+             algorithm, collected once; each quotes that one collection's time.\n",
+        );
+    }
     Table {
-        markdown: md_table(
-            "## Cost per iteration: time, and the data kept for the next iterations",
-            &header,
-            &rows,
-        ),
+        markdown,
         csv: csv_table(&csv_header, &csv_rows),
     }
 }

@@ -164,6 +164,7 @@ fn results(variant: usize, seed: u64, unfinished: Option<Algorithm>) -> Results 
                     train_s: (s.train_s)(i),
                     fisher_s: 0.0,
                     eval_s: 1.0,
+                    collect_shared: false,
                 },
             });
         }

@@ -67,6 +67,7 @@ fn iteration(a: Algorithm, it: u32, samples: u64) -> IterationResult {
             train_s: 10.0 * f64::from(it),
             fisher_s: 0.5,
             eval_s: 2.0,
+            collect_shared: false,
         },
     }
 }
@@ -184,12 +185,28 @@ fn cost_and_takeover_tables() {
     assert_eq!(c.csv.lines().count(), 1 + 5);
     assert!(
         c.csv
-            .contains("safedagger,3,400,28,30.000,0.500,1.000,2.000,300,11881200,0")
+            .contains("safedagger,3,400,28,30.000,0.500,1.000,2.000,300,11881200,0,false")
     );
     assert!(
         c.markdown
             .contains("| SafeDAGGER | 3 | 400 | 28 | 30.0 | 0.50 |")
     );
+    assert!(!c.markdown.contains("(shared)"), "{}", c.markdown);
+    // Iteration 1's shared collection is marked, and the note says it ran once.
+    let mut shared = r.clone();
+    for x in shared.iterations.iter_mut().filter(|x| x.iteration == 1) {
+        x.timing.collect_shared = true;
+    }
+    let c = cost_table(&shared);
+    assert!(
+        c.markdown
+            .contains("| SafeDAGGER | 1 | 400 | 28 | 10.0 | 0.50 | 1.0 (shared) |"),
+        "{}",
+        c.markdown
+    );
+    assert!(c.markdown.contains("collected once"), "{}", c.markdown);
+    assert!(c.csv.contains("safedagger,1,400,28,10.000,0.500,1.000,2.000,"));
+    assert!(c.csv.lines().nth(1).unwrap().ends_with(",true"), "{}", c.csv);
     let t = takeover_table(&r).unwrap();
     assert!(
         t.markdown.contains("| EWC-SD | 3 | 3 / 3 | 3 / 3 |"),

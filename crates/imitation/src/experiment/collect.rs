@@ -33,7 +33,7 @@ use crate::supervise::{
 use crate::turns::in_turn;
 
 /// How an iteration's collection went.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Collected {
     /// Which phase.
     pub phase: Phase,
@@ -126,6 +126,9 @@ pub fn needs_data(cfg: &ExperimentConfig, tracks: &[NamedTrack], previous: &[Run
 
 /// Collects iteration `iteration`'s data for `algorithm` with `net` (the previous
 /// iteration's model) into `writer`, given that model's evaluation `previous`.
+/// `algorithm` `None` is iteration 1's collection that every SafeDAgger-style algorithm
+/// shares ([`Algorithm::shares_first_collection`]); `Some` of one of them at iteration 1
+/// collects the same data.
 /// `beta` is DAgger's expert share; `classifier` is the learned safety classifier of
 /// `collection.safety = "classifier"`. `progress(samples, budget)` after every run.
 /// Runs go side by side in `pool`, as many as its threads; the result does not depend
@@ -137,7 +140,7 @@ pub fn needs_data(cfg: &ExperimentConfig, tracks: &[NamedTrack], previous: &[Run
 pub fn collect(
     cfg: &ExperimentConfig,
     tracks: &[NamedTrack],
-    algorithm: Algorithm,
+    algorithm: Option<Algorithm>,
     iteration: u32,
     net: &PilotNet,
     beta: f64,
@@ -152,8 +155,26 @@ pub fn collect(
         criterion: cfg.collection.safety.criterion(),
         classifier,
     };
+    let what = match algorithm {
+        Some(a) => format!("{} iteration {iteration}: collection", a.as_str()),
+        None => format!("iteration {iteration}'s shared collection"),
+    };
+    // Iteration 1 starts from the one base model: as in the thesis, every
+    // SafeDAgger-style algorithm gets the same first data (DAgger drives a mixture).
+    let who = match algorithm {
+        None if iteration == 1 => "shared",
+        Some(a) if iteration == 1 && a.shares_first_collection() => "shared",
+        Some(a) => a.as_str(),
+        None => {
+            return Err(ImitationError::Failed {
+                what,
+                reason: "internal error: only iteration 1's collection is shared".into(),
+            });
+        }
+    };
+    let dagger = algorithm == Some(Algorithm::Dagger);
     let (phase, legs) = plan_legs(cfg, tracks, previous).ok_or_else(|| ImitationError::Failed {
-        what: format!("{} iteration {iteration}: collection", algorithm.as_str()),
+        what: what.clone(),
         reason: "nothing to collect: every run finished".into(),
     })?;
     let c = &cfg.collection;
@@ -180,18 +201,11 @@ pub fn collect(
         let nt = &tracks[leg.track];
         if !nt.is_training() {
             return Err(ImitationError::Failed {
-                what: format!("{} iteration {iteration}: collection", algorithm.as_str()),
+                what: what.clone(),
                 reason: "internal error: a collection leg on the test track or an extra track"
                     .into(),
             });
         }
-        // Iteration 1 starts from the one base model: as in the thesis, every
-        // SafeDAgger-style algorithm gets the same first data (DAgger drives a mixture).
-        let who = if iteration == 1 && algorithm != Algorithm::Dagger {
-            "shared"
-        } else {
-            algorithm.as_str()
-        };
         let run_seed = seed::derive(
             cfg.seed,
             &format!("collect/{who}/{iteration}/{}/{number}", nt.stem),
@@ -205,7 +219,7 @@ pub fn collect(
             stop_s: leg.stop_s,
         };
         with_renderer(&nt.track, &cfg.camera, cfg.backend, |r| {
-            if algorithm == Algorithm::Dagger {
+            if dagger {
                 let mix = Mixture::new(
                     PurePursuit::default(),
                     PolicyDriver::new(net),
@@ -259,7 +273,7 @@ pub fn collect(
     )?;
     if out.samples == 0 {
         return Err(ImitationError::Failed {
-            what: format!("{} iteration {iteration}: collection", algorithm.as_str()),
+            what,
             reason: format!("{} collection runs gave no samples", out.runs),
         });
     }

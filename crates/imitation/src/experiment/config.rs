@@ -98,6 +98,14 @@ impl Algorithm {
         matches!(self, Algorithm::Safedagger | Algorithm::Dagger)
     }
 
+    /// Whether its iteration 1 collects the data every SafeDAgger-style algorithm
+    /// collects then: the one base model under the supervisor, as in the thesis (DAgger
+    /// drives its own beta-mixture). The experiment collects that data once and gives
+    /// each of them a copy.
+    pub fn shares_first_collection(self) -> bool {
+        self != Algorithm::Dagger
+    }
+
     /// Whether it trains with an EWC penalty.
     pub fn uses_ewc(self) -> bool {
         matches!(

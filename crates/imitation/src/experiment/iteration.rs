@@ -79,26 +79,46 @@ pub(super) fn run_iteration(
     let beta = (a == Algorithm::Dagger).then(|| cfg.dagger.beta_decay.powi(i as i32));
     let classifier = ctx.load_classifier(a, i - 1)?;
 
-    // Collect.
-    let t = Instant::now();
+    // Collect, or copy iteration 1's shared collection (the same data, made once).
     let data_dir = stage.data();
-    let mut writer = DatasetWriter::create(&data_dir, FrameShape::MODEL_INPUT)?;
-    let collected = collect(
-        cfg,
-        &ctx.tracks,
-        a,
-        i,
-        &net,
-        beta.unwrap_or(0.0),
-        classifier.as_ref(),
-        previous,
-        &mut writer,
-        &|d, n| ctx.stage(Some(a), i, Stage::Collect, d, n),
-        share,
-    )?;
-    drop(writer);
-    let collect_s = t.elapsed().as_secs_f64();
+    let collect_shared = i == 1 && a.shares_first_collection();
+    let (collected, collect_s) = if collect_shared {
+        let shared = ctx.shared.as_ref().ok_or_else(|| ImitationError::Failed {
+            what: format!("{} iteration 1: collection", a.as_str()),
+            reason: "internal error: iteration 1's shared collection was not made".into(),
+        })?;
+        shared.copy_to(dir, &data_dir)?;
+        (shared.collected.clone(), shared.collect_s)
+    } else {
+        let t = Instant::now();
+        let mut writer = DatasetWriter::create(&data_dir, FrameShape::MODEL_INPUT)?;
+        let collected = collect(
+            cfg,
+            &ctx.tracks,
+            Some(a),
+            i,
+            &net,
+            beta.unwrap_or(0.0),
+            classifier.as_ref(),
+            previous,
+            &mut writer,
+            &|d, n| ctx.stage(Some(a), i, Stage::Collect, d, n),
+            share,
+        )?;
+        drop(writer);
+        (collected, t.elapsed().as_secs_f64())
+    };
     let new = Dataset::open(&data_dir)?;
+    if new.len() as u64 != collected.samples {
+        return Err(ImitationError::Dataset {
+            path: data_dir.clone(),
+            reason: format!(
+                "holds {} samples, and the collection reported {}",
+                new.len(),
+                collected.samples
+            ),
+        });
+    }
     if let Some(s) = new
         .samples()
         .iter()
@@ -353,6 +373,7 @@ pub(super) fn run_iteration(
             train_s: report.seconds,
             fisher_s,
             eval_s,
+            collect_shared,
         },
     });
     state.runs.extend(runs);

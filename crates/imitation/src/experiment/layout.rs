@@ -13,6 +13,11 @@
 //! log.txt                      one line per stage, with wall times
 //! base/                        a stage folder (below) for the base model, and state.json,
 //!                              written last: the base is complete
+//! shared-iter-01/              iteration 1's collection, made once for every SafeDAgger-
+//!                              style algorithm (they collect the same data with the one
+//!                              base model): data/ and state.json, written last; each
+//!                              algorithm's iter-01/data/ is a copy
+//! shared-iter-01.lock          the process collecting it, while the others wait
 //! algorithms/<name>/iter-NN/   a stage folder per iteration (built as iter-NN.partial/)
 //! algorithms/<name>/state.json what the algorithm needs to continue
 //! report/                      what `lanekeep report` writes
@@ -90,6 +95,28 @@ impl<'a> ExperimentDir<'a> {
     /// `base/state.json`.
     pub fn base_state(self) -> PathBuf {
         self.base().join("state.json")
+    }
+
+    /// `shared-iter-01/`: iteration 1's collection, shared by the algorithms for which
+    /// [`Algorithm::shares_first_collection`].
+    pub fn shared_collection(self) -> PathBuf {
+        self.0.join("shared-iter-01")
+    }
+
+    /// `shared-iter-01/data/`.
+    pub fn shared_collection_data(self) -> PathBuf {
+        self.shared_collection().join("data")
+    }
+
+    /// `shared-iter-01/state.json`, written last: the shared collection is complete.
+    pub fn shared_collection_state(self) -> PathBuf {
+        self.shared_collection().join("state.json")
+    }
+
+    /// `shared-iter-01.lock`: the process collecting the shared data holds it; the
+    /// others wait for it.
+    pub fn shared_collection_lock(self) -> PathBuf {
+        self.0.join("shared-iter-01.lock")
     }
 
     /// `algorithms/<name>/`.

@@ -19,6 +19,7 @@ pub mod layout;
 mod options;
 pub mod results;
 pub mod runner;
+mod shared;
 pub mod split;
 pub mod validate;
 pub mod workers;

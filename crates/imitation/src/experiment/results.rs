@@ -76,6 +76,12 @@ pub struct Timing {
     pub fisher_s: f64,
     /// The evaluation round.
     pub eval_s: f64,
+    /// Whether the data is iteration 1's shared collection (see
+    /// [`super::Algorithm::shares_first_collection`]): it was collected once, and
+    /// `collect_s` is that one collection's time, quoted by every algorithm that shares
+    /// it (count it once in a sum of wall times).
+    #[serde(default)]
+    pub collect_shared: bool,
 }
 
 /// One algorithm's iteration.

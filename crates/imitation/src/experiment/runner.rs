@@ -45,6 +45,8 @@ pub(super) struct Ctx<'a> {
     pub(super) log: Mutex<()>,
     /// Earlier stages' examples, for the aggregating algorithms.
     pub(super) kept: super::kept::KeptCache,
+    /// Iteration 1's shared collection, when an algorithm of this call still needs it.
+    pub(super) shared: Option<super::shared::SharedCollection>,
 }
 
 pub(super) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ImitationError + '_ {
@@ -479,6 +481,7 @@ pub fn run_experiment(
         states: Mutex::new(BTreeMap::new()),
         log: Mutex::new(()),
         kept: super::kept::KeptCache::default(),
+        shared: None,
     };
     ctx.base = ensure_base(&ctx)?;
     ctx.write_results()?;
@@ -487,6 +490,9 @@ pub fn run_experiment(
         Part::Base => Vec::new(),
         Part::Algorithm(a) => vec![a],
     };
+    // Iteration 1's data, the same for every SafeDAgger-style algorithm, collected once
+    // and with every thread, before the lanes start.
+    ctx.shared = super::shared::ensure_shared(&ctx, &algorithms)?;
     // A lane per algorithm, each iteration with the lane's share of the threads then (the
     // base model above had them all): trainings side by side each get their own pool, and
     // the last algorithm still running gets every thread.
