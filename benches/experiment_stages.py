@@ -2,8 +2,8 @@
 """Two lanekeep binaries on one experiment preset, alternating, side by side.
 
 For each round and binary: the wall time, each stage's sum over the iterations
-(collect, train, Fisher, evaluate, as results.json records them; iteration 1's
-shared collection counted once) and every later
+(collect, train, Fisher, evaluate, as results.json records them; iteration 1's shared
+collection, quoted by every algorithm that shares it, counted once) and every later
 iteration's collection (where one algorithm may run alone); then whether the two
 binaries' results.json are equal once the wall-clock fields are removed. Only the
 standard library; only ratios from one window mean anything on a shared machine.

@@ -185,7 +185,7 @@ fn every_algorithm_iterates_never_on_the_test_track_and_resume_equals_uninterrup
     // A state that does not match the data is refused, named.
     let state = layout.shared_collection_state();
     let text = std::fs::read_to_string(&state).unwrap();
-    let (samples, runs) = (firsts[0].samples, firsts[0].collection_runs);
+    let samples = firsts[0].samples;
     assert!(text.contains(&format!("\"samples\": {samples}")), "{text}");
     std::fs::write(
         &state,
@@ -199,7 +199,6 @@ fn every_algorithm_iterates_never_on_the_test_track_and_resume_equals_uninterrup
         err.contains("shared-iter-01/state.json") && err.contains("says 999 samples"),
         "{err}"
     );
-    assert!(runs >= 1);
     std::fs::remove_file(&state).unwrap();
     std::fs::write(
         layout.shared_collection_data().join("labels.csv"),

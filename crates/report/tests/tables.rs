@@ -205,8 +205,15 @@ fn cost_and_takeover_tables() {
         c.markdown
     );
     assert!(c.markdown.contains("collected once"), "{}", c.markdown);
-    assert!(c.csv.contains("safedagger,1,400,28,10.000,0.500,1.000,2.000,"));
-    assert!(c.csv.lines().nth(1).unwrap().ends_with(",true"), "{}", c.csv);
+    assert!(
+        c.csv
+            .contains("safedagger,1,400,28,10.000,0.500,1.000,2.000,")
+    );
+    assert!(
+        c.csv.lines().nth(1).unwrap().ends_with(",true"),
+        "{}",
+        c.csv
+    );
     let t = takeover_table(&r).unwrap();
     assert!(
         t.markdown.contains("| EWC-SD | 3 | 3 / 3 | 3 / 3 |"),
