@@ -24,6 +24,8 @@
 //! - [`ewc`]: EWC with per-task anchors and online EWC; output and empirical Fishers.
 //! - [`rehearsal`]: reservoir (Vitter's algorithm R) and FIFO buffers.
 //! - [`checkpoint`]: safetensors weights plus JSON metadata, EWC anchors included.
+//! - [`numerics`]: what decides the kernels' bits on this machine (vector extensions,
+//!   the L1 data cache gemm's block lengths come from), for golden files' platform keys.
 //! - [`roofline`]: one image's training and inference arithmetic and this CPU's FMA
 //!   peak, which bound their throughput (`lanekeep bench policy`, `bench loop`).
 
@@ -38,6 +40,7 @@ pub mod ewc;
 mod infer;
 pub mod kernels;
 pub mod model;
+pub mod numerics;
 pub mod ops;
 pub mod rehearsal;
 pub mod roofline;

@@ -2,7 +2,8 @@
 //!
 //! Closed-loop driving amplifies the last bit of a float: the same config and seed give
 //! bit-identical tables on one platform (CPU features that pick candle's and gemm's
-//! kernels, and the rasterizer that draws the frames), and can drift apart on another.
+//! kernels, the L1 cache their block lengths come from, and the rasterizer that draws
+//! the frames), and can drift apart on another.
 //! So a comparison is exact where the platform matches the golden's recorded one, and
 //! otherwise loose (see [`Tolerance`]).
 
@@ -106,27 +107,12 @@ pub fn compare_csv(golden: &str, got: &str, tol: Tolerance) -> Vec<CellDiff> {
     out
 }
 
-/// A description of what decides the bits of a closed-loop run here: the CPU
-/// architecture and the vector extensions the kernels dispatch on, and the render adapter.
-pub fn platform(adapter: &str) -> String {
-    let mut feats: Vec<&str> = Vec::new();
-    #[cfg(target_arch = "x86_64")]
-    {
-        for (name, on) in [
-            ("avx2", std::arch::is_x86_feature_detected!("avx2")),
-            ("fma", std::arch::is_x86_feature_detected!("fma")),
-            ("avx512f", std::arch::is_x86_feature_detected!("avx512f")),
-        ] {
-            if on {
-                feats.push(name);
-            }
-        }
-    }
-    format!(
-        "{} [{}]; adapter {adapter}",
-        std::env::consts::ARCH,
-        feats.join(" ")
-    )
+/// A description of what decides the bits of a closed-loop run here: the kernels' line
+/// (`lanekeep_policy::numerics::describe`: the CPU architecture, the vector extensions
+/// the kernels dispatch on, the L1 data cache gemm's block lengths come from) and the
+/// render adapter.
+pub fn platform(kernels: &str, adapter: &str) -> String {
+    format!("{kernels}; adapter {adapter}")
 }
 
 #[cfg(test)]
