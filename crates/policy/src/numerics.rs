@@ -15,6 +15,8 @@
 //! Golden tables (`tests/golden/*/platform.txt`) are exact only where this line, and the
 //! render adapter, match the ones they were blessed with.
 
+use std::path::Path;
+
 /// The L1 data cache as gemm sees it: bytes, associativity (ways), line bytes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct L1Data {
@@ -76,6 +78,80 @@ pub fn describe() -> String {
     line(std::env::consts::ARCH, &extensions(), L1Data::gemm())
 }
 
+/// The L1 data cache that Linux lists in one CPU's `cache/` folder of sysfs
+/// (`/sys/devices/system/cpu/cpuN/cache`), or `None` where it lists none or not in the
+/// usual form.
+fn sysfs_l1(caches: &Path) -> Option<L1Data> {
+    let read = |dir: &Path, f: &str| {
+        std::fs::read_to_string(dir.join(f))
+            .ok()
+            .map(|v| v.trim().to_string())
+    };
+    let dir = std::fs::read_dir(caches)
+        .ok()?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|d| {
+            read(d, "level").as_deref() == Some("1") && read(d, "type").as_deref() == Some("Data")
+        })?;
+    let kib: usize = read(&dir, "size")?.strip_suffix('K')?.parse().ok()?;
+    Some(L1Data {
+        bytes: kib * 1024,
+        ways: read(&dir, "ways_of_associativity")?.parse().ok()?,
+        line_bytes: read(&dir, "coherency_line_size")?.parse().ok()?,
+    })
+}
+
+/// The distinct L1 data caches of the CPUs under `cpus` (sysfs's
+/// `/sys/devices/system/cpu`), in the order first met by CPU number.
+fn l1_kinds(cpus: &Path) -> Vec<L1Data> {
+    let Ok(entries) = std::fs::read_dir(cpus) else {
+        return Vec::new();
+    };
+    let mut numbered: Vec<(usize, std::path::PathBuf)> = entries
+        .filter_map(|e| {
+            let e = e.ok()?;
+            let n = e.file_name().to_str()?.strip_prefix("cpu")?.parse().ok()?;
+            Some((n, e.path()))
+        })
+        .collect();
+    numbered.sort();
+    let mut kinds = Vec::new();
+    for (_, cpu) in numbered {
+        if let Some(l1) = sysfs_l1(&cpu.join("cache"))
+            && !kinds.contains(&l1)
+        {
+            kinds.push(l1);
+        }
+    }
+    kinds
+}
+
+/// A warning for a machine whose cores do not all have the same L1 data cache (hybrid
+/// CPUs: Alder Lake's performance and efficiency cores), where gemm takes its block
+/// length from the L1 of whichever core its first product ran on, so that two runs of
+/// one config and seed can give different bits; `None` where they all match (or Linux
+/// does not list them).
+pub fn uneven_l1_warning() -> Option<String> {
+    uneven_l1_in(Path::new("/sys/devices/system/cpu"))
+}
+
+fn uneven_l1_in(cpus: &Path) -> Option<String> {
+    let kinds = l1_kinds(cpus);
+    (kinds.len() > 1).then(|| {
+        let list: Vec<String> = kinds
+            .iter()
+            .map(|l| format!("{} B {}-way", l.bytes, l.ways))
+            .collect();
+        format!(
+            "this machine's cores have L1 data caches of {} kinds ({}): gemm's block \
+             length, and so the results' last bits, can differ from run to run; pin the \
+             process to cores of one kind (taskset) for bit-identical results",
+            kinds.len(),
+            list.join(", ")
+        )
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -113,29 +189,54 @@ mod tests {
     #[cfg(target_os = "linux")]
     #[test]
     fn the_l1_is_the_one_linux_reports() {
-        let read = |dir: &std::path::Path, f: &str| {
-            std::fs::read_to_string(dir.join(f))
-                .unwrap_or_else(|e| panic!("{}/{f}: {e}", dir.display()))
-                .trim()
-                .to_string()
-        };
-        let caches = std::path::Path::new("/sys/devices/system/cpu/cpu0/cache");
-        let dir = std::fs::read_dir(caches)
-            .unwrap_or_else(|e| panic!("{}: {e}", caches.display()))
-            .map(|e| e.unwrap().path())
-            .filter(|d| d.join("level").is_file())
-            .find(|d| read(d, "level") == "1" && read(d, "type") == "Data")
-            .expect("sysfs lists an L1 data cache");
-        let size = read(&dir, "size");
-        let kib: usize = size
-            .strip_suffix('K')
-            .and_then(|k| k.parse().ok())
-            .unwrap_or_else(|| panic!("{}/size: {size}", dir.display()));
-        let sysfs = L1Data {
-            bytes: kib * 1024,
-            ways: read(&dir, "ways_of_associativity").parse().unwrap(),
-            line_bytes: read(&dir, "coherency_line_size").parse().unwrap(),
-        };
+        let caches = Path::new("/sys/devices/system/cpu/cpu0/cache");
+        let sysfs = sysfs_l1(caches)
+            .unwrap_or_else(|| panic!("{} lists no L1 data cache", caches.display()));
         assert_eq!(L1Data::gemm(), sysfs);
+    }
+
+    /// A made-up sysfs tree: CPUs 0 and 1 with the L1s given, and the entries beside
+    /// them that are not CPUs.
+    fn tree(name: &str, l1s: &[(&str, &str)]) -> std::path::PathBuf {
+        let root =
+            std::env::temp_dir().join(format!("lanekeep-numerics-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        for (i, (size, ways)) in l1s.iter().enumerate() {
+            let caches = root.join(format!("cpu{i}/cache"));
+            for (index, level, kind, size) in [
+                ("index0", "1", "Data", *size),
+                ("index1", "1", "Instruction", "64K"),
+            ] {
+                let d = caches.join(index);
+                std::fs::create_dir_all(&d).unwrap();
+                for (f, v) in [
+                    ("level", level),
+                    ("type", kind),
+                    ("size", size),
+                    ("ways_of_associativity", ways),
+                    ("coherency_line_size", "64"),
+                ] {
+                    std::fs::write(d.join(f), format!("{v}\n")).unwrap();
+                }
+            }
+            std::fs::write(caches.join("uevent"), "").unwrap();
+        }
+        std::fs::create_dir_all(root.join("cpufreq")).unwrap();
+        std::fs::write(root.join("online"), "0-1\n").unwrap();
+        root
+    }
+
+    #[test]
+    fn cores_with_two_kinds_of_l1_are_named_and_cores_of_one_kind_are_not() {
+        let hybrid = tree("hybrid", &[("48K", "12"), ("32K", "8")]);
+        let w = uneven_l1_in(&hybrid).expect("two kinds of L1");
+        assert!(w.contains("2 kinds (49152 B 12-way, 32768 B 8-way)"), "{w}");
+        let even = tree("even", &[("32K", "8"), ("32K", "8")]);
+        assert_eq!(l1_kinds(&even).len(), 1);
+        assert_eq!(uneven_l1_in(&even), None);
+        assert_eq!(uneven_l1_in(&hybrid.join("missing")), None);
+        for d in [hybrid, even] {
+            std::fs::remove_dir_all(d).unwrap();
+        }
     }
 }
