@@ -41,7 +41,8 @@ pub struct ExperimentArgs {
     /// Worker threads (0: one per core). Results do not depend on it.
     #[arg(long, default_value_t = 0)]
     jobs: usize,
-    /// Stop after this many iterations per algorithm, as if killed (to try --resume).
+    /// Stop after this many iterations per algorithm, as if killed (to try --resume); 0
+    /// stops after the base model and iteration 1's shared collection.
     #[arg(long, hide = true)]
     stop_after: Option<u32>,
 }

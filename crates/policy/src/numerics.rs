@@ -184,8 +184,9 @@ mod tests {
     }
 
     /// gemm's reading of the L1 data cache against Linux's (sysfs, from the same CPUID
-    /// leaves but read apart from gemm): a line built from gemm's defaults instead of the
-    /// CPU's would call two different machines the same.
+    /// leaves but read apart from gemm), and this machine's line naming it: a line built
+    /// from gemm's defaults instead of the CPU's, or without the L1, would call two
+    /// different machines the same.
     #[cfg(target_os = "linux")]
     #[test]
     fn the_l1_is_the_one_linux_reports() {
@@ -193,6 +194,12 @@ mod tests {
         let sysfs = sysfs_l1(caches)
             .unwrap_or_else(|| panic!("{} lists no L1 data cache", caches.display()));
         assert_eq!(L1Data::gemm(), sysfs);
+        // And the line names it: a key without it would call the two L1s above the same.
+        let named = format!(
+            "L1d {} B {}-way {} B lines",
+            sysfs.bytes, sysfs.ways, sysfs.line_bytes
+        );
+        assert!(describe().contains(&named), "{}", describe());
     }
 
     /// A made-up sysfs tree: CPUs 0 and 1 with the L1s given, and the entries beside

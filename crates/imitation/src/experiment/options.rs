@@ -65,7 +65,9 @@ pub struct RunOptions<'a> {
     /// Called from any thread.
     pub progress: &'a (dyn Fn(&Progress) + Sync),
     /// Return after this many iterations per algorithm in this call (to test resuming:
-    /// the state on disk is then exactly that of a run killed between iterations).
+    /// the state on disk is then exactly that of a run killed between iterations). With
+    /// 0 the call still makes what comes before the algorithms' iterations: the base
+    /// model and iteration 1's shared collection.
     pub stop_after: Option<u32>,
     /// Which part of the experiment this call runs.
     pub part: Part,
