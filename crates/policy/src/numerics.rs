@@ -1,6 +1,6 @@
 //! What decides the bits of this machine's float32 kernels, as one line: the vector
-//! extensions they dispatch on, and the level-1 data cache that gemm reads its reduction
-//! block length from.
+//! extensions they dispatch on, and the level-1 data cache that gemm derives its
+//! reduction block length from.
 //!
 //! Every product here reduces each output in blocks of `kc` values, gemm's or, bit for
 //! bit, the direct kernels' ([`crate::direct::gemm_block_len`] finds gemm's). gemm 0.19
@@ -12,10 +12,15 @@
 //! performance cores, no AVX-512 either) 1,024, so PilotNet's conv2 (600 values a row)
 //! is one block there instead of two of 300.
 //!
+//! Where gemm reads the L1 from: on Linux, sysfs (`/sys/devices/system/cpu/cpu*/cache`),
+//! once per process, not the core it runs on. It walks every CPU's folder and keeps the
+//! L1 of the last one it meets, its size divided by the CPUs that share it (two where
+//! the hypervisor or the kernel lists SMT siblings), and `kernel_params` floors that at
+//! 32 KiB, 2 ways and 64-byte lines. So one machine reads the same L1 every run, hybrid
+//! CPUs included, wherever the threads land, and `taskset` does not change it.
+//!
 //! Golden tables (`tests/golden/*/platform.txt`) are exact only where this line, and the
 //! render adapter, match the ones they were blessed with.
-
-use std::path::Path;
 
 /// The L1 data cache as gemm sees it: bytes, associativity (ways), line bytes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -29,13 +34,19 @@ pub struct L1Data {
 }
 
 impl L1Data {
-    /// What gemm read from this CPU (its own defaults where it could not read it).
+    /// The L1 as gemm's block lengths see it: what it read (its own defaults where it
+    /// could read nothing), floored as `kernel_params` floors it. Two readings that differ
+    /// only below those floors (a 32 KiB L1 that two SMT siblings share reads as 16 KiB)
+    /// give the same block lengths, so they are one L1 here.
     pub fn gemm() -> Self {
-        let l1 = gemm_common::cache::CACHE_INFO[0];
+        Self::as_gemm_uses(gemm_common::cache::CACHE_INFO[0])
+    }
+
+    fn as_gemm_uses(read: gemm_common::cache::CacheInfo) -> Self {
         Self {
-            bytes: l1.cache_bytes,
-            ways: l1.associativity,
-            line_bytes: l1.cache_line_bytes,
+            bytes: read.cache_bytes.max(32 * 1024),
+            ways: read.associativity.max(2),
+            line_bytes: read.cache_line_bytes.max(64),
         }
     }
 }
@@ -78,83 +89,10 @@ pub fn describe() -> String {
     line(std::env::consts::ARCH, &extensions(), L1Data::gemm())
 }
 
-/// The L1 data cache that Linux lists in one CPU's `cache/` folder of sysfs
-/// (`/sys/devices/system/cpu/cpuN/cache`), or `None` where it lists none or not in the
-/// usual form.
-fn sysfs_l1(caches: &Path) -> Option<L1Data> {
-    let read = |dir: &Path, f: &str| {
-        std::fs::read_to_string(dir.join(f))
-            .ok()
-            .map(|v| v.trim().to_string())
-    };
-    let dir = std::fs::read_dir(caches)
-        .ok()?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .find(|d| {
-            read(d, "level").as_deref() == Some("1") && read(d, "type").as_deref() == Some("Data")
-        })?;
-    let kib: usize = read(&dir, "size")?.strip_suffix('K')?.parse().ok()?;
-    Some(L1Data {
-        bytes: kib * 1024,
-        ways: read(&dir, "ways_of_associativity")?.parse().ok()?,
-        line_bytes: read(&dir, "coherency_line_size")?.parse().ok()?,
-    })
-}
-
-/// The distinct L1 data caches of the CPUs under `cpus` (sysfs's
-/// `/sys/devices/system/cpu`), in the order first met by CPU number.
-fn l1_kinds(cpus: &Path) -> Vec<L1Data> {
-    let Ok(entries) = std::fs::read_dir(cpus) else {
-        return Vec::new();
-    };
-    let mut numbered: Vec<(usize, std::path::PathBuf)> = entries
-        .filter_map(|e| {
-            let e = e.ok()?;
-            let n = e.file_name().to_str()?.strip_prefix("cpu")?.parse().ok()?;
-            Some((n, e.path()))
-        })
-        .collect();
-    numbered.sort();
-    let mut kinds = Vec::new();
-    for (_, cpu) in numbered {
-        if let Some(l1) = sysfs_l1(&cpu.join("cache"))
-            && !kinds.contains(&l1)
-        {
-            kinds.push(l1);
-        }
-    }
-    kinds
-}
-
-/// A warning for a machine whose cores do not all have the same L1 data cache (hybrid
-/// CPUs: Alder Lake's performance and efficiency cores), where gemm takes its block
-/// length from the L1 of whichever core its first product ran on, so that two runs of
-/// one config and seed can give different bits; `None` where they all match (or Linux
-/// does not list them).
-pub fn uneven_l1_warning() -> Option<String> {
-    uneven_l1_in(Path::new("/sys/devices/system/cpu"))
-}
-
-fn uneven_l1_in(cpus: &Path) -> Option<String> {
-    let kinds = l1_kinds(cpus);
-    (kinds.len() > 1).then(|| {
-        let list: Vec<String> = kinds
-            .iter()
-            .map(|l| format!("{} B {}-way", l.bytes, l.ways))
-            .collect();
-        format!(
-            "this machine's cores have L1 data caches of {} kinds ({}): gemm's block \
-             length, and so the results' last bits, can differ from run to run; pin the \
-             process to cores of one kind (taskset) for bit-identical results",
-            kinds.len(),
-            list.join(", ")
-        )
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::path::Path;
 
     #[test]
     fn the_line_names_the_extensions_and_the_l1_that_decide_the_block_length() {
@@ -183,67 +121,130 @@ mod tests {
         );
     }
 
-    /// gemm's reading of the L1 data cache against Linux's (sysfs, from the same CPUID
-    /// leaves but read apart from gemm), and this machine's line naming it: a line built
-    /// from gemm's defaults instead of the CPU's, or without the L1, would call two
-    /// different machines the same.
+    /// One CPU's L1 data cache as sysfs lists it (`cpuN/cache/indexM`), read apart
+    /// from gemm: size over the CPUs in its `shared_cpu_list`, ways, line bytes.
+    fn sysfs_l1(caches: &Path) -> Option<gemm_common::cache::CacheInfo> {
+        let read = |dir: &Path, f: &str| {
+            std::fs::read_to_string(dir.join(f))
+                .ok()
+                .map(|v| v.trim().to_string())
+        };
+        let dir = std::fs::read_dir(caches)
+            .ok()?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .find(|d| {
+                read(d, "level").as_deref() == Some("1")
+                    && read(d, "type").as_deref() == Some("Data")
+            })?;
+        let size = read(&dir, "size")?;
+        let (digits, unit) = if let Some(d) = size.strip_suffix('K') {
+            (d, 1024)
+        } else if let Some(d) = size.strip_suffix('M') {
+            (d, 1024 * 1024)
+        } else {
+            (size.as_str(), 1)
+        };
+        let bytes: usize = digits.parse::<usize>().ok()? * unit;
+        let sharers: usize = read(&dir, "shared_cpu_list")?
+            .split(',')
+            .map(|item| match item.split_once('-') {
+                Some((a, b)) => b.parse::<usize>().unwrap() + 1 - a.parse::<usize>().unwrap(),
+                None => 1,
+            })
+            .sum();
+        Some(gemm_common::cache::CacheInfo {
+            cache_bytes: bytes / sharers.max(1),
+            associativity: read(&dir, "ways_of_associativity")?.parse().ok()?,
+            cache_line_bytes: read(&dir, "coherency_line_size")?.parse().ok()?,
+        })
+    }
+
+    /// gemm's L1 against Linux's: it must be one of the L1s sysfs lists for this
+    /// machine's CPUs (one where they all match, as here), read the way gemm reads them
+    /// and floored the way it uses them. An L1 from gemm's defaults instead of the
+    /// CPU's (where they differ) would fail it, and so would the raw reading where SMT
+    /// siblings share the L1 (16 KiB read, floored to 32 KiB); and the line must name
+    /// that L1, or it would call two different machines the same.
     #[cfg(target_os = "linux")]
     #[test]
-    fn the_l1_is_the_one_linux_reports() {
-        let caches = Path::new("/sys/devices/system/cpu/cpu0/cache");
-        let sysfs = sysfs_l1(caches)
-            .unwrap_or_else(|| panic!("{} lists no L1 data cache", caches.display()));
-        assert_eq!(L1Data::gemm(), sysfs);
-        // And the line names it: a key without it would call the two L1s above the same.
+    fn the_l1_is_one_that_linux_lists() {
+        let cpus = Path::new("/sys/devices/system/cpu");
+        let listed: Vec<L1Data> = std::fs::read_dir(cpus)
+            .unwrap_or_else(|e| panic!("{}: {e}", cpus.display()))
+            .filter_map(|e| e.ok())
+            .filter(|e| {
+                let name = e.file_name();
+                let name = name.to_string_lossy();
+                name.strip_prefix("cpu")
+                    .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
+            })
+            .filter_map(|e| sysfs_l1(&e.path().join("cache")))
+            .map(L1Data::as_gemm_uses)
+            .collect();
+        assert!(
+            !listed.is_empty(),
+            "{} lists no L1 data cache",
+            cpus.display()
+        );
+        let gemm = L1Data::gemm();
+        assert!(listed.contains(&gemm), "gemm: {gemm:?}, sysfs: {listed:?}");
         let named = format!(
             "L1d {} B {}-way {} B lines",
-            sysfs.bytes, sysfs.ways, sysfs.line_bytes
+            gemm.bytes, gemm.ways, gemm.line_bytes
         );
         assert!(describe().contains(&named), "{}", describe());
     }
 
-    /// A made-up sysfs tree: CPUs 0 and 1 with the L1s given, and the entries beside
-    /// them that are not CPUs.
-    fn tree(name: &str, l1s: &[(&str, &str)]) -> std::path::PathBuf {
-        let root =
-            std::env::temp_dir().join(format!("lanekeep-numerics-{name}-{}", std::process::id()));
+    /// The floors: an L1 listed smaller than gemm lets it count is the floor itself, so
+    /// a 32 KiB L1 shared by two SMT siblings (read as 16 KiB) keys as the unshared one.
+    #[test]
+    fn an_l1_below_gemms_floors_keys_as_the_floor() {
+        let read = |bytes, ways, line| {
+            L1Data::as_gemm_uses(gemm_common::cache::CacheInfo {
+                cache_bytes: bytes,
+                associativity: ways,
+                cache_line_bytes: line,
+            })
+        };
+        assert_eq!(read(16 * 1024, 8, 64), read(32 * 1024, 8, 64));
+        assert_eq!(read(0, 1, 32), read(32 * 1024, 2, 64));
+        assert_ne!(read(48 * 1024, 12, 64), read(32 * 1024, 8, 64));
+    }
+
+    /// The sysfs reader of the test above on made-up trees: sizes in K and M, and the
+    /// size divided among the CPUs of `shared_cpu_list` (ranges and single CPUs).
+    #[test]
+    fn the_sysfs_reader_divides_the_l1_among_the_cpus_sharing_it() {
+        let root = std::env::temp_dir().join(format!("lanekeep-numerics-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&root);
-        for (i, (size, ways)) in l1s.iter().enumerate() {
+        let cases = [
+            ("32K", "0", 32 * 1024),
+            ("32K", "0,64", 16 * 1024),
+            ("48K", "0-1", 24 * 1024),
+            ("1M", "4-7,12", 1024 * 1024 / 5),
+        ];
+        for (i, (size, shared, want)) in cases.iter().enumerate() {
             let caches = root.join(format!("cpu{i}/cache"));
-            for (index, level, kind, size) in [
-                ("index0", "1", "Data", *size),
-                ("index1", "1", "Instruction", "64K"),
-            ] {
+            for (index, kind) in [("index0", "Instruction"), ("index1", "Data")] {
                 let d = caches.join(index);
                 std::fs::create_dir_all(&d).unwrap();
                 for (f, v) in [
-                    ("level", level),
+                    ("level", "1"),
                     ("type", kind),
-                    ("size", size),
-                    ("ways_of_associativity", ways),
+                    ("size", if kind == "Data" { size } else { "64K" }),
+                    ("shared_cpu_list", shared),
+                    ("ways_of_associativity", "8"),
                     ("coherency_line_size", "64"),
                 ] {
                     std::fs::write(d.join(f), format!("{v}\n")).unwrap();
                 }
             }
             std::fs::write(caches.join("uevent"), "").unwrap();
+            let l1 = sysfs_l1(&caches).expect("an L1 data cache");
+            assert_eq!(l1.cache_bytes, *want, "{size} shared by {shared}");
+            assert_eq!((l1.associativity, l1.cache_line_bytes), (8, 64));
         }
-        std::fs::create_dir_all(root.join("cpufreq")).unwrap();
-        std::fs::write(root.join("online"), "0-1\n").unwrap();
-        root
-    }
-
-    #[test]
-    fn cores_with_two_kinds_of_l1_are_named_and_cores_of_one_kind_are_not() {
-        let hybrid = tree("hybrid", &[("48K", "12"), ("32K", "8")]);
-        let w = uneven_l1_in(&hybrid).expect("two kinds of L1");
-        assert!(w.contains("2 kinds (49152 B 12-way, 32768 B 8-way)"), "{w}");
-        let even = tree("even", &[("32K", "8"), ("32K", "8")]);
-        assert_eq!(l1_kinds(&even).len(), 1);
-        assert_eq!(uneven_l1_in(&even), None);
-        assert_eq!(uneven_l1_in(&hybrid.join("missing")), None);
-        for d in [hybrid, even] {
-            std::fs::remove_dir_all(d).unwrap();
-        }
+        assert!(sysfs_l1(&root.join("cpu9/cache")).is_none());
+        std::fs::remove_dir_all(&root).unwrap();
     }
 }

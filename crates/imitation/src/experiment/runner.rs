@@ -360,10 +360,6 @@ pub fn run_experiment(
 ) -> Result<Results> {
     cfg.validate()
         .map_err(|issue| issue.at(&ExperimentDir(dir).config()))?;
-    // Where the cores differ, the same config and seed need not give the same bits.
-    if let Some(w) = lanekeep_policy::numerics::uneven_l1_warning() {
-        tracing::warn!("{w}");
-    }
     if mode == Mode::Fresh {
         let tracks = cfg.track_paths();
         let inputs: Vec<&Path> = tracks.iter().map(|p| p.as_path()).collect();
