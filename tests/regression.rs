@@ -2,9 +2,9 @@
 //! short fixture tracks) against its committed distance-driven tables in
 //! tests/golden/tiny/.
 //!
-//! Exact when the platform (CPU vector extensions and L1 data cache, render adapter) is
-//! the one recorded in tests/golden/tiny/platform.txt: same config, same seed, same
-//! bits. On another platform the frames and candle's kernels differ in their last bits,
+//! Exact when the platform (CPU vector extensions and L1 data cache, render adapter and
+//! its driver's release) is the one recorded in tests/golden/tiny/platform.txt: same
+//! config, same seed, same bits. On another platform the frames and candle's kernels differ in their last bits,
 //! and the closed loop amplifies that into different data, models and runs: measured on
 //! this preset, GL llvmpipe instead of Vulkan lavapipe changed 48 of 54 distance cells,
 //! by up to 110 m on 120-210 m tracks, and flipped 4 finished cells. No numeric

@@ -204,6 +204,19 @@ fn pick_adapter(instance: &wgpu::Instance, flags: wgpu::Backends) -> Option<wgpu
     adapters.into_iter().min_by_key(rank)
 }
 
+/// The adapter as one line: its name, backend, driver and the driver's version (Mesa's
+/// release for llvmpipe and lavapipe, which decides their pixels as much as LLVM's does),
+/// e.g. `llvmpipe (LLVM 15.0.6, 256 bits) (Vulkan, llvmpipe, Mesa 22.3.6 (LLVM 15.0.6))`.
+fn adapter_name(info: &wgpu::AdapterInfo) -> String {
+    let backend = format!("{:?}", info.backend);
+    let parts: Vec<&str> = [backend.as_str(), &info.driver, &info.driver_info]
+        .into_iter()
+        .map(str::trim)
+        .filter(|p| !p.is_empty())
+        .collect();
+    format!("{} ({})", info.name, parts.join(", "))
+}
+
 impl Renderer {
     /// Creates a device on `backend` and uploads the scene of `track`.
     pub fn new(
@@ -215,7 +228,7 @@ impl Renderer {
         camera.validate()?;
         let (_instance, adapter) = open_adapter(backend)?;
         let info = adapter.get_info();
-        let adapter_name = format!("{} ({:?}, {})", info.name, info.backend, info.driver);
+        let adapter_name = adapter_name(&info);
         tracing::info!(adapter = %adapter_name, "render adapter");
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("lanekeep"),
@@ -362,7 +375,8 @@ impl Renderer {
         (buffer, group)
     }
 
-    /// The adapter in use, e.g. `llvmpipe (LLVM 15.0.6, 256 bits) (Gl, ...)`.
+    /// The adapter in use, e.g. `llvmpipe (LLVM 15.0.6, 256 bits) (Vulkan, llvmpipe, Mesa
+    /// 22.3.6 (LLVM 15.0.6))`.
     pub fn adapter(&self) -> &str {
         &self.adapter
     }

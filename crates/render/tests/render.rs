@@ -290,3 +290,17 @@ fn culled_reversed_drawing_draws_fewer_triangles_and_the_same_pixels() {
         "{framed} triangles drawn against {ahead}"
     );
 }
+
+/// The adapter's line names the driver's version: for Mesa's software rasterisers
+/// (llvmpipe, lavapipe) Mesa's release, which goes into the golden tables' platform key
+/// (two Mesa releases on one LLVM can draw other pixels).
+#[test]
+fn the_adapter_names_its_drivers_version() {
+    let t = fixture("short_straight");
+    let r = renderer(&t);
+    let a = r.adapter();
+    eprintln!("adapter: {a}");
+    if a.starts_with("llvmpipe") || a.starts_with("lavapipe") {
+        assert!(a.contains("Mesa "), "{a}");
+    }
+}
