@@ -4,13 +4,13 @@
 //!
 //! Exact when the platform (CPU vector extensions and L1 data cache, render adapter and
 //! its driver's release) is the one recorded in tests/golden/tiny/platform.txt: same
-//! config, same seed, same bits. On another platform the frames and candle's kernels differ in their last bits,
-//! and the closed loop amplifies that into different data, models and runs: measured on
-//! this preset, GL llvmpipe instead of Vulkan lavapipe changed 48 of 54 distance cells,
-//! by up to 110 m on 120-210 m tracks, and flipped 4 finished cells. No numeric
-//! tolerance separates that from a real regression, so on a foreign platform the test
-//! checks the tables' shape (iterations, runs, tracks) and that every distance lies
-//! within the track, and says that it did so.
+//! config, same seed, same bits. On another platform the frames and candle's kernels
+//! differ in their last bits, and the closed loop amplifies that into different data,
+//! models and runs: measured on this preset, GL llvmpipe instead of Vulkan lavapipe
+//! changed 48 of 54 distance cells, by up to 110 m on 120-210 m tracks, and flipped 4
+//! finished cells. No numeric tolerance separates that from a real regression, so on a
+//! foreign platform the test checks the tables' shape (iterations, runs, tracks) and
+//! that every distance lies within the track, and says that it did so.
 //!
 //! Re-bless deliberately, after a change that is meant to move the results:
 //! `LANEKEEP_BLESS=1 cargo test --test regression` (review the diff of tests/golden/).
