@@ -167,9 +167,32 @@ pub struct RenderBenchArgs {
     /// Far clip distance, metres (geometry beyond it is not drawn).
     #[arg(long, default_value_t = CameraConfigDefaults::FAR_M)]
     pub far: f64,
+    /// Fragment shader: the default, or the reference it is tested against (the same
+    /// pixels), to measure one against the other.
+    #[arg(long, value_enum, default_value_t = ShadingArg::Uniform)]
+    pub shading: ShadingArg,
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `lanekeep bench render --shading`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ShadingArg {
+    /// Two noise lookups a pixel, weighted by its material (what every command draws).
+    Uniform,
+    /// A branch per material, as the shader was.
+    Reference,
+}
+
+impl From<ShadingArg> for lanekeep_render::Shading {
+    fn from(s: ShadingArg) -> Self {
+        match s {
+            ShadingArg::Uniform => Self::Uniform,
+            ShadingArg::Reference => Self::Reference,
+        }
+    }
 }
 
 /// Defaults shown in `--help`, taken from the camera's own defaults.
@@ -182,6 +205,7 @@ impl CameraConfigDefaults {
 #[derive(Serialize)]
 struct RenderBench {
     adapter: String,
+    shading: ShadingArg,
     triangles: usize,
     repeats: usize,
     input_single_fps: f64,
@@ -200,6 +224,7 @@ pub fn render(args: &RenderBenchArgs) -> Result<()> {
         ..CameraConfig::default()
     };
     let mut r = Renderer::new(&track, &cam, &SceneConfig::default(), args.backend.into())?;
+    r.set_shading(args.shading.into());
     let n = args.frames.max(args.batch.max(1));
     // Poses spread along the route, as a drive would visit them.
     let poses: Vec<CameraPose> = (0..n)
@@ -242,6 +267,7 @@ pub fn render(args: &RenderBenchArgs) -> Result<()> {
     })?;
     let report = RenderBench {
         adapter: r.adapter().to_string(),
+        shading: args.shading,
         triangles: r.triangles(),
         repeats: args.repeat.max(1),
         input_single_fps: single,
@@ -253,11 +279,12 @@ pub fn render(args: &RenderBenchArgs) -> Result<()> {
         return crate::output::print_out(&format!("{}\n", serde_json::to_string_pretty(&report)?));
     }
     crate::output::print_out(&format!(
-        "adapter: {}\nscene: {} triangles; medians of {} repeats of {n} frames\n\
+        "adapter: {}\nshading: {:?}\nscene: {} triangles; medians of {} repeats of {n} frames\n\
          model input {}x{} (direct, {}x supersampled), one per submission: {:>7.0} frames/s\n\
          model input, {batch} cameras per submission:                  {:>7.0} frames/s\n\
          full frame {}x{}:                                          {:>7.0} frames/s\n",
         report.adapter,
+        report.shading,
         report.triangles,
         report.repeats,
         cam.input_width,

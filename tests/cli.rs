@@ -850,8 +850,25 @@ fn bench_json_reports_every_documented_field_consistently() {
         "--json",
     ]);
     assert_eq!(r["batch"], 4);
+    assert_eq!(r["shading"], "uniform");
     for key in ["input_single_fps", "input_batched_fps", "full_frame_fps"] {
         positive(&r, key);
     }
     positive(&r, "triangles");
+    // The reference shading, to measure the default against.
+    let reference = bench_json(&[
+        "bench",
+        "render",
+        "--track",
+        "tests/fixtures/short_curves.toml",
+        "--frames",
+        "4",
+        "--repeat",
+        "1",
+        "--shading",
+        "reference",
+        "--json",
+    ]);
+    assert_eq!(reference["shading"], "reference");
+    positive(&reference, "input_single_fps");
 }

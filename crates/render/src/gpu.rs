@@ -64,6 +64,39 @@ pub enum Drawing {
     Culled,
 }
 
+/// Which fragment shader colours the scene (`shaders/scene.wgsl`). Both give the same
+/// pixels, bit for bit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Shading {
+    /// Two noise lookups for every pixel, weighted by its material. Software rasterizers
+    /// shade pixels in groups and run every branch any of them takes, so every pixel
+    /// paid for [`Shading::Reference`]'s three: this draws about 1.06x the model inputs
+    /// a second on lavapipe, 1.08x the full frames (`lanekeep bench render --shading`).
+    #[default]
+    Uniform,
+    /// The shader as it was: a branch per material (grass two lookups, asphalt one,
+    /// the rest none). Kept to test and measure the default against; its pipelines are
+    /// built the first time it is asked for.
+    Reference,
+}
+
+impl Shading {
+    /// The shader's vertex and fragment entry points.
+    fn entry_points(self) -> (&'static str, &'static str) {
+        match self {
+            Shading::Uniform => ("vs_main", "fs_main"),
+            Shading::Reference => ("vs_reference", "fs_reference"),
+        }
+    }
+}
+
+/// One shading's pipelines: the depth test `Less` for the build order
+/// ([`Drawing::AllAhead`]) and `LessEqual` for the reversed order ([`Drawing::Culled`]).
+struct Pipelines {
+    in_order: wgpu::RenderPipeline,
+    reversed: wgpu::RenderPipeline,
+}
+
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 /// Uniform slots are this far apart (the minimum dynamic-offset alignment everywhere).
@@ -93,10 +126,12 @@ struct Target {
 pub struct Renderer {
     device: wgpu::Device,
     queue: wgpu::Queue,
-    /// Depth test `Less`, for the build order ([`Drawing::AllAhead`]).
-    pipeline_in_order: wgpu::RenderPipeline,
-    /// Depth test `LessEqual`, for the reversed order ([`Drawing::Culled`]).
-    pipeline_reversed: wgpu::RenderPipeline,
+    shader: wgpu::ShaderModule,
+    pipeline_layout: wgpu::PipelineLayout,
+    /// [`Shading::Uniform`]'s pipelines.
+    pipelines: Pipelines,
+    /// [`Shading::Reference`]'s, once asked for.
+    reference_pipelines: Option<Pipelines>,
     bind_layout: wgpu::BindGroupLayout,
     uniforms: wgpu::Buffer,
     uniform_slots: u64,
@@ -114,6 +149,8 @@ pub struct Renderer {
     adapter: String,
     track_source: std::path::PathBuf,
     drawing: Drawing,
+    /// Which pipelines draw ([`Renderer::set_shading`]).
+    shading: Shading,
     drawn_triangles: usize,
 }
 
@@ -217,6 +254,63 @@ fn adapter_name(info: &wgpu::AdapterInfo) -> String {
     format!("{} ({})", info.name, parts.join(", "))
 }
 
+/// `shading`'s two pipelines (see [`Pipelines`]).
+fn make_pipelines(
+    device: &wgpu::Device,
+    layout: &wgpu::PipelineLayout,
+    shader: &wgpu::ShaderModule,
+    shading: Shading,
+) -> Pipelines {
+    let attributes =
+        wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x3, 3 => Float32];
+    let (vs, fs) = shading.entry_points();
+    let pipeline = |depth_compare| {
+        device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("scene"),
+            layout: Some(layout),
+            vertex: wgpu::VertexState {
+                module: shader,
+                entry_point: Some(vs),
+                compilation_options: Default::default(),
+                buffers: &[Some(wgpu::VertexBufferLayout {
+                    array_stride: std::mem::size_of::<Vertex>() as u64,
+                    step_mode: wgpu::VertexStepMode::Vertex,
+                    attributes: &attributes,
+                })],
+            },
+            primitive: wgpu::PrimitiveState {
+                topology: wgpu::PrimitiveTopology::TriangleList,
+                cull_mode: None,
+                ..Default::default()
+            },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(depth_compare),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: Default::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: shader,
+                entry_point: Some(fs),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: COLOR_FORMAT,
+                    blend: None,
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        })
+    };
+    Pipelines {
+        in_order: pipeline(wgpu::CompareFunction::Less),
+        reversed: pipeline(wgpu::CompareFunction::LessEqual),
+    }
+}
+
 impl Renderer {
     /// Creates a device on `backend` and uploads the scene of `track`.
     pub fn new(
@@ -260,59 +354,17 @@ impl Renderer {
             bind_group_layouts: &[Some(&bind_layout)],
             immediate_size: 0,
         });
-        let attributes =
-            wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x3, 3 => Float32];
-        let pipeline = |depth_compare| {
-            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some("scene"),
-                layout: Some(&layout),
-                vertex: wgpu::VertexState {
-                    module: &shader,
-                    entry_point: Some("vs_main"),
-                    compilation_options: Default::default(),
-                    buffers: &[Some(wgpu::VertexBufferLayout {
-                        array_stride: std::mem::size_of::<Vertex>() as u64,
-                        step_mode: wgpu::VertexStepMode::Vertex,
-                        attributes: &attributes,
-                    })],
-                },
-                primitive: wgpu::PrimitiveState {
-                    topology: wgpu::PrimitiveTopology::TriangleList,
-                    cull_mode: None,
-                    ..Default::default()
-                },
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: DEPTH_FORMAT,
-                    depth_write_enabled: Some(true),
-                    depth_compare: Some(depth_compare),
-                    stencil: Default::default(),
-                    bias: Default::default(),
-                }),
-                multisample: Default::default(),
-                fragment: Some(wgpu::FragmentState {
-                    module: &shader,
-                    entry_point: Some("fs_main"),
-                    compilation_options: Default::default(),
-                    targets: &[Some(wgpu::ColorTargetState {
-                        format: COLOR_FORMAT,
-                        blend: None,
-                        write_mask: wgpu::ColorWrites::ALL,
-                    })],
-                }),
-                multiview_mask: None,
-                cache: None,
-            })
-        };
-        let pipeline_in_order = pipeline(wgpu::CompareFunction::Less);
-        let pipeline_reversed = pipeline(wgpu::CompareFunction::LessEqual);
+        let pipelines = make_pipelines(&device, &layout, &shader, Shading::Uniform);
 
         let up = upload_scene(&device, track, scene);
         let (uniforms, bind_group) = Self::make_uniforms(&device, &bind_layout, 1);
         Ok(Self {
             device,
             queue,
-            pipeline_in_order,
-            pipeline_reversed,
+            shader,
+            pipeline_layout: layout,
+            pipelines,
+            reference_pipelines: None,
             bind_layout,
             uniforms,
             uniform_slots: 1,
@@ -328,6 +380,7 @@ impl Renderer {
             scene: *scene,
             adapter: adapter_name,
             drawing: Drawing::default(),
+            shading: Shading::default(),
             drawn_triangles: 0,
         })
     }
@@ -389,6 +442,19 @@ impl Renderer {
     /// What later renders draw (the images are the same either way).
     pub fn set_drawing(&mut self, drawing: Drawing) {
         self.drawing = drawing;
+    }
+
+    /// How later renders shade (the images are the same either way).
+    pub fn set_shading(&mut self, shading: Shading) {
+        if shading == Shading::Reference && self.reference_pipelines.is_none() {
+            self.reference_pipelines = Some(make_pipelines(
+                &self.device,
+                &self.pipeline_layout,
+                &self.shader,
+                Shading::Reference,
+            ));
+        }
+        self.shading = shading;
     }
 
     /// Triangles the last render submitted, over all its views.
@@ -511,14 +577,21 @@ impl Renderer {
         self.target(w, h * n);
         let t = &self.targets[&(w, h * n)];
         let reversed = self.drawing == Drawing::Culled;
+        let pipelines = match self.shading {
+            Shading::Uniform => &self.pipelines,
+            Shading::Reference => self
+                .reference_pipelines
+                .as_ref()
+                .expect("set_shading builds the reference pipelines"),
+        };
         let (pipeline, indices, clear_depth) = if reversed {
             (
-                &self.pipeline_reversed,
+                &pipelines.reversed,
                 &self.indices_reversed,
                 REVERSED_CLEAR_DEPTH,
             )
         } else {
-            (&self.pipeline_in_order, &self.indices, 1.0)
+            (&pipelines.in_order, &self.indices, 1.0)
         };
         let mut enc = self.device.create_command_encoder(&Default::default());
         {

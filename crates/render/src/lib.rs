@@ -25,6 +25,6 @@ pub mod scene;
 pub use camera::{CameraConfig, CameraPose, Mat4, project_to_pixel};
 pub use error::{RenderError, Result};
 pub use frustum::Frustum;
-pub use gpu::{Backend, Drawing, Renderer};
+pub use gpu::{Backend, Drawing, Renderer, Shading};
 pub use preprocess::{Image, box_downsample, crop_below_horizon, preprocess, resize};
 pub use scene::{Chunk, GROUP_TRIANGLES, Group, PAINT_HEIGHT_M, Scene, SceneConfig, build_scene};

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use lanekeep_render::{
     Backend, CameraConfig, CameraPose, Drawing, Image, PAINT_HEIGHT_M, Renderer, SceneConfig,
-    preprocess, project_to_pixel,
+    Shading, preprocess, project_to_pixel,
 };
 use lanekeep_track::Track;
 
@@ -289,6 +289,58 @@ fn culled_reversed_drawing_draws_fewer_triangles_and_the_same_pixels() {
         framed * 10 < ahead * 8,
         "{framed} triangles drawn against {ahead}"
     );
+}
+
+#[test]
+fn uniform_shading_gives_the_reference_shadings_pixels() {
+    // Shading::Uniform weights two noise lookups by the material where the reference
+    // branches (shaders/scene.wgsl): weights of 1 and 0 must leave every pixel's colour
+    // exactly as the branch computed it, on grass, asphalt, paint and roadside objects,
+    // near and far, in single inputs, batches and full frames.
+    let tracks = [
+        fixture("short_sharp"),
+        Track::load(repo().join("tracks/train1.toml")).unwrap(),
+    ];
+    for t in &tracks {
+        let mut r = renderer(t);
+        let cam = *r.camera();
+        let poses = poses_along(t, &cam, 120);
+        let mut render = |shading: Shading| {
+            r.set_shading(shading);
+            let singles: Vec<Image> = poses.iter().map(|p| r.render_input(p).unwrap()).collect();
+            let batched = r.render_inputs(&poses[..9]).unwrap();
+            let frames: Vec<Image> = poses
+                .iter()
+                .step_by(poses.len() / 4)
+                .map(|p| r.render_frame(p).unwrap())
+                .collect();
+            (singles, batched, frames)
+        };
+        let (want, got) = (render(Shading::Reference), render(Shading::Uniform));
+        for (i, (x, y)) in want.0.iter().zip(&got.0).enumerate() {
+            assert!(x == y, "{}: model input {i} differs", t.source().display());
+        }
+        assert!(
+            want.1 == got.1,
+            "{}: a batch of inputs differs",
+            t.source().display()
+        );
+        for (i, (x, y)) in want.2.iter().zip(&got.2).enumerate() {
+            assert!(x == y, "{}: full frame {i} differs", t.source().display());
+        }
+        // The frames hold paint as well as grass and asphalt: every material is compared.
+        let paint = got
+            .2
+            .iter()
+            .flat_map(|f| f.rgb.chunks(3))
+            .filter(|p| is_paint([p[0], p[1], p[2]]))
+            .count();
+        assert!(
+            paint > 100,
+            "{}: {paint} paint pixels",
+            t.source().display()
+        );
+    }
 }
 
 /// The adapter's line names the driver's version: for Mesa's software rasterisers
