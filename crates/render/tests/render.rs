@@ -233,6 +233,54 @@ fn poses_along(t: &Track, cam: &CameraConfig, n: usize) -> Vec<CameraPose> {
         .collect()
 }
 
+/// What the pixel-identity tests compare: `poses` as single model inputs, the first 9
+/// as one batch, and 4 of them as full frames; and the triangles the singles drew.
+struct Renders {
+    singles: Vec<Image>,
+    batched: Vec<Image>,
+    frames: Vec<Image>,
+    triangles: usize,
+}
+
+fn render_all(r: &mut Renderer, poses: &[CameraPose]) -> Renders {
+    let mut triangles = 0;
+    let singles = poses
+        .iter()
+        .map(|p| {
+            let img = r.render_input(p).unwrap();
+            triangles += r.drawn_triangles();
+            img
+        })
+        .collect();
+    let batched = r.render_inputs(&poses[..9]).unwrap();
+    let frames = poses
+        .iter()
+        .step_by(poses.len() / 4)
+        .map(|p| r.render_frame(p).unwrap())
+        .collect();
+    Renders {
+        singles,
+        batched,
+        frames,
+        triangles,
+    }
+}
+
+/// Every image of `got` is `want`'s, bit for bit.
+fn assert_same_pixels(want: &Renders, got: &Renders, t: &Track) {
+    let track = t.source().display();
+    for (i, (x, y)) in want.singles.iter().zip(&got.singles).enumerate() {
+        assert!(x == y, "{track}: model input {i} differs");
+    }
+    assert!(
+        want.batched == got.batched,
+        "{track}: a batch of inputs differs"
+    );
+    for (i, (x, y)) in want.frames.iter().zip(&got.frames).enumerate() {
+        assert!(x == y, "{track}: full frame {i} differs");
+    }
+}
+
 #[test]
 fn culled_reversed_drawing_draws_fewer_triangles_and_the_same_pixels() {
     // Drawing::Culled also draws in reverse order with the depth test `LessEqual`
@@ -251,37 +299,13 @@ fn culled_reversed_drawing_draws_fewer_triangles_and_the_same_pixels() {
 
         // What the view volume skips is never seen, and the order does not change which
         // fragment wins: every image is the same, bit for bit.
-        let mut render = |drawing: Drawing| {
-            r.set_drawing(drawing);
-            let mut triangles = 0;
-            let singles: Vec<Image> = poses
-                .iter()
-                .map(|p| {
-                    let img = r.render_input(p).unwrap();
-                    triangles += r.drawn_triangles();
-                    img
-                })
-                .collect();
-            let batched = r.render_inputs(&poses[..9]).unwrap();
-            let frames: Vec<Image> = poses
-                .iter()
-                .step_by(poses.len() / 4)
-                .map(|p| r.render_frame(p).unwrap())
-                .collect();
-            (singles, batched, frames, triangles)
-        };
-        let (a, b) = (render(Drawing::AllAhead), render(Drawing::Culled));
-        ahead += a.3;
-        framed += b.3;
-        for (i, (x, y)) in a.0.iter().zip(&b.0).enumerate() {
-            assert!(x == y, "{}: model input {i} differs", t.source().display());
-        }
-        assert!(
-            a.1 == b.1,
-            "{}: a batch of inputs differs",
-            t.source().display()
-        );
-        assert!(a.2 == b.2, "{}: a full frame differs", t.source().display());
+        r.set_drawing(Drawing::AllAhead);
+        let a = render_all(&mut r, &poses);
+        r.set_drawing(Drawing::Culled);
+        let b = render_all(&mut r, &poses);
+        ahead += a.triangles;
+        framed += b.triangles;
+        assert_same_pixels(&a, &b, t);
     }
     // And the renderer does skip: summed over the model inputs, far fewer triangles are
     // submitted.
@@ -305,32 +329,14 @@ fn uniform_shading_gives_the_reference_shadings_pixels() {
         let mut r = renderer(t);
         let cam = *r.camera();
         let poses = poses_along(t, &cam, 120);
-        let mut render = |shading: Shading| {
-            r.set_shading(shading);
-            let singles: Vec<Image> = poses.iter().map(|p| r.render_input(p).unwrap()).collect();
-            let batched = r.render_inputs(&poses[..9]).unwrap();
-            let frames: Vec<Image> = poses
-                .iter()
-                .step_by(poses.len() / 4)
-                .map(|p| r.render_frame(p).unwrap())
-                .collect();
-            (singles, batched, frames)
-        };
-        let (want, got) = (render(Shading::Reference), render(Shading::Uniform));
-        for (i, (x, y)) in want.0.iter().zip(&got.0).enumerate() {
-            assert!(x == y, "{}: model input {i} differs", t.source().display());
-        }
-        assert!(
-            want.1 == got.1,
-            "{}: a batch of inputs differs",
-            t.source().display()
-        );
-        for (i, (x, y)) in want.2.iter().zip(&got.2).enumerate() {
-            assert!(x == y, "{}: full frame {i} differs", t.source().display());
-        }
+        r.set_shading(Shading::Reference);
+        let want = render_all(&mut r, &poses);
+        r.set_shading(Shading::Uniform);
+        let got = render_all(&mut r, &poses);
+        assert_same_pixels(&want, &got, t);
         // The frames hold paint as well as grass and asphalt: every material is compared.
         let paint = got
-            .2
+            .frames
             .iter()
             .flat_map(|f| f.rgb.chunks(3))
             .filter(|p| is_paint([p[0], p[1], p[2]]))
