@@ -95,6 +95,8 @@ impl Shading {
 struct Pipelines {
     in_order: wgpu::RenderPipeline,
     reversed: wgpu::RenderPipeline,
+    /// The fragment entry point both were built with.
+    fragment: &'static str,
 }
 
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
@@ -152,6 +154,8 @@ pub struct Renderer {
     /// Which pipelines draw ([`Renderer::set_shading`]).
     shading: Shading,
     drawn_triangles: usize,
+    /// The fragment entry point the last render ran.
+    last_fragment: Option<&'static str>,
 }
 
 /// A track's scene on the device.
@@ -308,6 +312,7 @@ fn make_pipelines(
     Pipelines {
         in_order: pipeline(wgpu::CompareFunction::Less),
         reversed: pipeline(wgpu::CompareFunction::LessEqual),
+        fragment: fs,
     }
 }
 
@@ -381,6 +386,7 @@ impl Renderer {
             adapter: adapter_name,
             drawing: Drawing::default(),
             shading: Shading::default(),
+            last_fragment: None,
             drawn_triangles: 0,
         })
     }
@@ -460,6 +466,13 @@ impl Renderer {
     /// Triangles the last render submitted, over all its views.
     pub fn drawn_triangles(&self) -> usize {
         self.drawn_triangles
+    }
+
+    /// The fragment shader entry point (in `shaders/scene.wgsl`) that the last render's
+    /// pipeline ran: `fs_main` for [`Shading::Uniform`], `fs_reference` for
+    /// [`Shading::Reference`]; `None` before the first render.
+    pub fn fragment_entry_point(&self) -> Option<&'static str> {
+        self.last_fragment
     }
 
     /// The camera configuration.
@@ -584,6 +597,7 @@ impl Renderer {
                 .as_ref()
                 .expect("set_shading builds the reference pipelines"),
         };
+        let fragment = pipelines.fragment;
         let (pipeline, indices, clear_depth) = if reversed {
             (
                 &pipelines.reversed,
@@ -654,6 +668,7 @@ impl Renderer {
             }
             self.drawn_triangles = drawn;
         }
+        self.last_fragment = Some(fragment);
         enc.copy_texture_to_buffer(
             wgpu::TexelCopyTextureInfo {
                 texture: &t.color,

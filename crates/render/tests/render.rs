@@ -234,35 +234,50 @@ fn poses_along(t: &Track, cam: &CameraConfig, n: usize) -> Vec<CameraPose> {
 }
 
 /// What the pixel-identity tests compare: `poses` as single model inputs, the first 9
-/// as one batch, and 4 of them as full frames; and the triangles the singles drew.
+/// as one batch, and 4 of them as full frames; the triangles the singles drew, and the
+/// fragment entry point every one of those renders ran.
 struct Renders {
     singles: Vec<Image>,
     batched: Vec<Image>,
     frames: Vec<Image>,
     triangles: usize,
+    fragment: &'static str,
 }
 
 fn render_all(r: &mut Renderer, poses: &[CameraPose]) -> Renders {
     let mut triangles = 0;
+    let mut ran = Vec::new();
     let singles = poses
         .iter()
         .map(|p| {
             let img = r.render_input(p).unwrap();
             triangles += r.drawn_triangles();
+            ran.push(r.fragment_entry_point());
             img
         })
         .collect();
     let batched = r.render_inputs(&poses[..9]).unwrap();
+    ran.push(r.fragment_entry_point());
     let frames = poses
         .iter()
         .step_by(poses.len() / 4)
-        .map(|p| r.render_frame(p).unwrap())
+        .map(|p| {
+            let img = r.render_frame(p).unwrap();
+            ran.push(r.fragment_entry_point());
+            img
+        })
         .collect();
+    let fragment = ran[0].expect("a render records its fragment entry point");
+    assert!(
+        ran.iter().all(|f| *f == Some(fragment)),
+        "one shading, but the renders ran {ran:?}"
+    );
     Renders {
         singles,
         batched,
         frames,
         triangles,
+        fragment,
     }
 }
 
@@ -333,6 +348,8 @@ fn uniform_shading_gives_the_reference_shadings_pixels() {
         let want = render_all(&mut r, &poses);
         r.set_shading(Shading::Uniform);
         let got = render_all(&mut r, &poses);
+        // Two shaders ran, not one twice (set_shading reaches the pipelines).
+        assert_eq!((want.fragment, got.fragment), ("fs_reference", "fs_main"));
         assert_same_pixels(&want, &got, t);
         // The frames hold paint as well as grass and asphalt: every material is compared.
         let paint = got
