@@ -233,6 +233,22 @@ fn poses_along(t: &Track, cam: &CameraConfig, n: usize) -> Vec<CameraPose> {
         .collect()
 }
 
+/// What the pixel-identity tests render: a fixture with a sharp curve and the training
+/// track, each with its renderer and 120 poses along it.
+fn identity_cases() -> impl Iterator<Item = (Track, Renderer, Vec<CameraPose>)> {
+    [
+        fixture("short_sharp"),
+        Track::load(repo().join("tracks/train1.toml")).unwrap(),
+    ]
+    .into_iter()
+    .map(|t| {
+        let r = renderer(&t);
+        let cam = *r.camera();
+        let poses = poses_along(&t, &cam, 120);
+        (t, r, poses)
+    })
+}
+
 /// What the pixel-identity tests compare: `poses` as single model inputs, the first 9
 /// as one batch, and 4 of them as full frames; the triangles the singles drew, and the
 /// fragment entry point every one of those renders ran.
@@ -302,16 +318,8 @@ fn culled_reversed_drawing_draws_fewer_triangles_and_the_same_pixels() {
     // (crate::order), against AllAhead's build order with `Less`: the same surface must
     // win every pixel, ties between coplanar triangles included (no pose here puts a
     // fragment on the far plane; order.rs's unit test covers that case).
-    let tracks = [
-        fixture("short_sharp"),
-        Track::load(repo().join("tracks/train1.toml")).unwrap(),
-    ];
     let (mut ahead, mut framed) = (0, 0);
-    for t in &tracks {
-        let mut r = renderer(t);
-        let cam = *r.camera();
-        let poses = poses_along(t, &cam, 120);
-
+    for (t, mut r, poses) in identity_cases() {
         // What the view volume skips is never seen, and the order does not change which
         // fragment wins: every image is the same, bit for bit.
         r.set_drawing(Drawing::AllAhead);
@@ -320,7 +328,7 @@ fn culled_reversed_drawing_draws_fewer_triangles_and_the_same_pixels() {
         let b = render_all(&mut r, &poses);
         ahead += a.triangles;
         framed += b.triangles;
-        assert_same_pixels(&a, &b, t);
+        assert_same_pixels(&a, &b, &t);
     }
     // And the renderer does skip: summed over the model inputs, far fewer triangles are
     // submitted.
@@ -336,21 +344,14 @@ fn uniform_shading_gives_the_reference_shadings_pixels() {
     // branches (shaders/scene.wgsl): weights of 1 and 0 must leave every pixel's colour
     // exactly as the branch computed it, on grass, asphalt, paint and roadside objects,
     // near and far, in single inputs, batches and full frames.
-    let tracks = [
-        fixture("short_sharp"),
-        Track::load(repo().join("tracks/train1.toml")).unwrap(),
-    ];
-    for t in &tracks {
-        let mut r = renderer(t);
-        let cam = *r.camera();
-        let poses = poses_along(t, &cam, 120);
+    for (t, mut r, poses) in identity_cases() {
         r.set_shading(Shading::Reference);
         let want = render_all(&mut r, &poses);
         r.set_shading(Shading::Uniform);
         let got = render_all(&mut r, &poses);
         // Two shaders ran, not one twice (set_shading reaches the pipelines).
         assert_eq!((want.fragment, got.fragment), ("fs_reference", "fs_main"));
-        assert_same_pixels(&want, &got, t);
+        assert_same_pixels(&want, &got, &t);
         // The frames hold paint as well as grass and asphalt: every material is compared.
         let paint = got
             .frames
