@@ -206,6 +206,9 @@ impl CameraConfigDefaults {
 struct RenderBench {
     adapter: String,
     shading: ShadingArg,
+    /// The fragment entry point the renderer ran (`fs_main` or `fs_reference`), so the
+    /// report shows what was drawn, not only what was asked for.
+    fragment_entry_point: &'static str,
     triangles: usize,
     repeats: usize,
     input_single_fps: f64,
@@ -268,6 +271,7 @@ pub fn render(args: &RenderBenchArgs) -> Result<()> {
     let report = RenderBench {
         adapter: r.adapter().to_string(),
         shading: args.shading,
+        fragment_entry_point: r.fragment_entry_point().unwrap_or("none"),
         triangles: r.triangles(),
         repeats: args.repeat.max(1),
         input_single_fps: single,
@@ -279,12 +283,13 @@ pub fn render(args: &RenderBenchArgs) -> Result<()> {
         return crate::output::print_out(&format!("{}\n", serde_json::to_string_pretty(&report)?));
     }
     crate::output::print_out(&format!(
-        "adapter: {}\nshading: {:?}\nscene: {} triangles; medians of {} repeats of {n} frames\n\
+        "adapter: {}\nshading: {:?} ({})\nscene: {} triangles; medians of {} repeats of {n} frames\n\
          model input {}x{} (direct, {}x supersampled), one per submission: {:>7.0} frames/s\n\
          model input, {batch} cameras per submission:                  {:>7.0} frames/s\n\
          full frame {}x{}:                                          {:>7.0} frames/s\n",
         report.adapter,
         report.shading,
+        report.fragment_entry_point,
         report.triangles,
         report.repeats,
         cam.input_width,

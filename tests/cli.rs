@@ -851,6 +851,7 @@ fn bench_json_reports_every_documented_field_consistently() {
     ]);
     assert_eq!(r["batch"], 4);
     assert_eq!(r["shading"], "uniform");
+    assert_eq!(r["fragment_entry_point"], "fs_main");
     for key in ["input_single_fps", "input_batched_fps", "full_frame_fps"] {
         positive(&r, key);
     }
@@ -870,5 +871,6 @@ fn bench_json_reports_every_documented_field_consistently() {
         "--json",
     ]);
     assert_eq!(reference["shading"], "reference");
+    assert_eq!(reference["fragment_entry_point"], "fs_reference");
     positive(&reference, "input_single_fps");
 }
