@@ -68,6 +68,33 @@ fn absurd_counts_are_refused_with_the_field_and_the_limit() {
     }
 }
 
+/// `stop_when_all_finished = false` would have been read and then ignored: once every run
+/// finishes there is nothing to collect, and the algorithm stopped at that iteration all
+/// the same (logging its last line twice). It is refused at load, naming the file and the
+/// field; true, or leaving it out, loads.
+#[test]
+fn a_stopping_rule_that_cannot_be_turned_off_is_refused_when_turned_off() {
+    let e = load(&with("", "stop_when_all_finished", "false")).unwrap_err();
+    assert!(
+        e.contains("mem/exp.toml")
+            && e.contains("stop_when_all_finished")
+            && e.contains("anything left to collect"),
+        "{e}"
+    );
+    assert!(
+        load(&with("", "stop_when_all_finished", "true"))
+            .unwrap()
+            .stop_when_all_finished
+    );
+    let without: String = tiny_text()
+        .lines()
+        .filter(|l| !l.starts_with("stop_when_all_finished"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    assert_ne!(without, tiny_text());
+    assert!(load(&without).unwrap().stop_when_all_finished);
+}
+
 proptest::proptest! {
     #![proptest_config(proptest::prelude::ProptestConfig::with_cases(128))]
 

@@ -372,7 +372,9 @@ pub struct ExperimentConfig {
     /// Iterations at most.
     #[serde(default = "default_iterations")]
     pub iterations: u32,
-    /// Stop an algorithm once its model finishes every track in every run.
+    /// Stop an algorithm once its model finishes every track in every run. Always true:
+    /// then neither collection phase has anything to collect, so validation refuses false
+    /// rather than let it look as if the iterations went on.
     #[serde(default = "yes")]
     pub stop_when_all_finished: bool,
     /// The algorithms, in this order in reports.

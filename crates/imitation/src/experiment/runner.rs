@@ -606,7 +606,9 @@ fn run_algorithm(ctx: &Ctx<'_>, a: Algorithm, share: &crate::lanes::Share<'_>) -
             share.install(|| run_iteration(ctx, a, i, &previous, &mut state, share))?;
             done_here += 1;
             let last = state.iterations.last().expect("just pushed");
-            if ctx.cfg.stop_when_all_finished && last.all_finished {
+            // `stop_when_all_finished` is always true (validation refuses false): with
+            // every run finished there is nothing left to collect.
+            if last.all_finished {
                 state.stopped = Some("all_finished".into());
             } else if i >= ctx.cfg.iterations {
                 state.stopped = Some("max_iterations".into());

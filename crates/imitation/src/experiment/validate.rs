@@ -46,6 +46,17 @@ impl ExperimentConfig {
         if self.iterations == 0 {
             return Err(issue("iterations", "must be at least 1"));
         }
+        if !self.stop_when_all_finished {
+            // Once every run finishes, no training track fails and the test track has no
+            // failure to find similar stretches for: neither collection phase has anything
+            // to collect, so the algorithm would stop there whatever this said.
+            return Err(issue(
+                "stop_when_all_finished",
+                "cannot be false: once every run of an iteration finishes, neither collection \
+                 phase has anything left to collect, so an algorithm stops there anyway; set it \
+                 to true or leave it out",
+            ));
+        }
         self.check_limits()?;
         if self.algorithms.is_empty() {
             return Err(issue("algorithms", "must name at least one algorithm"));
