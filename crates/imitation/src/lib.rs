@@ -59,6 +59,6 @@ pub use safety::{
     time_to_line_crossing,
 };
 pub use supervise::{
-    CollectPlan, PolicyDriver, Supervised, SupervisedRun, collect_supervised, drive_supervised,
-    drive_supervised_from,
+    CollectPlan, PolicyDriver, Supervised, SupervisedRun, Watch, collect_supervised,
+    drive_supervised, drive_supervised_from, drive_watched,
 };

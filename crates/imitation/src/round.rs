@@ -9,6 +9,8 @@ use lanekeep_render::{Backend, CameraConfig, Renderer};
 use lanekeep_seed as seed;
 use lanekeep_track::Track;
 use rayon::prelude::*;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use crate::error::Result;
 use crate::renderers::with_renderer;
@@ -42,7 +44,94 @@ pub fn run_round<T: Send>(
     progress: &(dyn Fn(u64, u64) + Sync),
     run: impl Fn(&RoundRun<'_>, Option<&mut Renderer>) -> Result<T> + Sync,
 ) -> Result<Vec<T>> {
-    let jobs: Vec<RoundRun<'_>> = tracks
+    let jobs = round_jobs(tracks, runs, variants, round_seed);
+    let total = jobs.len() as u64;
+    let done = AtomicU64::new(0);
+    jobs.par_iter()
+        .map(|job| {
+            let out = drive(job, camera, &run)?;
+            let n = done.fetch_add(1, Ordering::Relaxed) + 1;
+            progress(n, total);
+            Ok(out)
+        })
+        .collect()
+}
+
+/// A round whose runs may each need a second drive (variant 1, same seed) that depends
+/// on the first (variant 0): `first` drives every (track, run) and says whether `then`
+/// must drive it again. A second drive starts as soon as its first ends, beside the
+/// other runs' first drives, so the threads stay as busy as when every run is driven
+/// twice ([`run_round`] with two variants). Results in (track, run) order, whatever the
+/// thread count; `progress(done, total)` counts a second drive not needed as done.
+pub fn run_round_then<T: Send, U: Send>(
+    tracks: &[(&str, &Track)],
+    runs: u32,
+    round_seed: u64,
+    camera: Option<(&CameraConfig, Backend)>,
+    progress: &(dyn Fn(u64, u64) + Sync),
+    first: impl Fn(&RoundRun<'_>, Option<&mut Renderer>) -> Result<(T, bool)> + Sync,
+    then: impl Fn(&RoundRun<'_>, Option<&mut Renderer>, &T) -> Result<U> + Sync,
+) -> Result<Vec<(T, Option<U>)>> {
+    let jobs = round_jobs(tracks, runs, 1, round_seed);
+    let total = 2 * jobs.len() as u64;
+    let done = AtomicU64::new(0);
+    let failed = AtomicBool::new(false);
+    let count = |k: u64| progress(done.fetch_add(k, Ordering::Relaxed) + k, total);
+    // Each run's result, once driven (none where it was skipped after an error).
+    type Slot<T, U> = Mutex<Option<Result<(T, Option<U>)>>>;
+    let slots: Vec<Slot<T, U>> = jobs.iter().map(|_| Mutex::new(None)).collect();
+    let put = |i: usize, r: Result<(T, Option<U>)>| {
+        failed.fetch_or(r.is_err(), Ordering::Relaxed);
+        *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(r);
+    };
+    rayon::scope(|s| {
+        for (i, job) in jobs.iter().enumerate() {
+            let (first, then, count, put, failed) = (&first, &then, &count, &put, &failed);
+            s.spawn(move |s| {
+                if failed.load(Ordering::Relaxed) {
+                    return;
+                }
+                match drive(job, camera, first) {
+                    Ok((t, true)) => {
+                        count(1);
+                        s.spawn(move |_| {
+                            let again = RoundRun { variant: 1, ..*job };
+                            let r = drive(&again, camera, |j, r| then(j, r, &t));
+                            count(1);
+                            put(i, r.map(|u| (t, Some(u))));
+                        });
+                    }
+                    Ok((t, false)) => {
+                        count(2);
+                        put(i, Ok((t, None)));
+                    }
+                    Err(e) => put(i, Err(e)),
+                }
+            });
+        }
+    });
+    // The first error in the runs' order. A run skipped after an error has no result,
+    // and that error is in another slot.
+    let mut out = Vec::with_capacity(slots.len());
+    for m in slots {
+        match m.into_inner().unwrap_or_else(|e| e.into_inner()) {
+            Some(Ok(v)) => out.push(v),
+            Some(Err(e)) => return Err(e),
+            None => {}
+        }
+    }
+    assert_eq!(out.len(), jobs.len(), "every run is driven when none fails");
+    Ok(out)
+}
+
+/// The round's (track, run, variant) jobs, in that order.
+fn round_jobs<'a>(
+    tracks: &[(&'a str, &'a Track)],
+    runs: u32,
+    variants: u32,
+    round_seed: u64,
+) -> Vec<RoundRun<'a>> {
+    tracks
         .iter()
         .enumerate()
         .flat_map(|(k, &(stem, track))| {
@@ -57,20 +146,17 @@ pub fn run_round<T: Send>(
                 })
             })
         })
-        .collect();
-    let total = jobs.len() as u64;
-    let done = std::sync::atomic::AtomicU64::new(0);
-    jobs.par_iter()
-        .map(|job| {
-            let out = match camera {
-                Some((cam, backend)) => {
-                    with_renderer(job.track, cam, backend, |r| run(job, Some(r)))
-                }
-                None => run(job, None),
-            }?;
-            let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-            progress(n, total);
-            Ok(out)
-        })
         .collect()
+}
+
+/// Drives one job, with this thread's renderer for its track when the camera is on.
+fn drive<T>(
+    job: &RoundRun<'_>,
+    camera: Option<(&CameraConfig, Backend)>,
+    run: impl FnOnce(&RoundRun<'_>, Option<&mut Renderer>) -> Result<T>,
+) -> Result<T> {
+    match camera {
+        Some((cam, backend)) => with_renderer(job.track, cam, backend, |r| run(job, Some(r))),
+        None => run(job, None),
+    }
 }

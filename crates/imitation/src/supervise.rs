@@ -118,13 +118,7 @@ pub fn drive_supervised_from(
     watch: Watch<'_>,
     mut on_decision: impl FnMut(&Observation<'_>, &Image, &Supervised) -> Result<bool>,
 ) -> Result<SupervisedRun> {
-    if watch.criterion == Criterion::Classifier && watch.classifier.is_none() {
-        return Err(crate::error::ImitationError::setting(
-            "collection.safety",
-            "the classifier criterion needs a safety classifier",
-        ));
-    }
-    let mut rule = SafetyRule::new(*watch.safety, watch.criterion);
+    let mut rule = watch.rule()?;
     let mut expert = PurePursuit::default();
     policy.reset();
     let mut expert_decisions = 0;
@@ -143,14 +137,7 @@ pub fn drive_supervised_from(
             });
         }
         let expert_cmd = expert.command(obs);
-        let predicted = match watch.criterion {
-            Criterion::Classifier => watch
-                .classifier
-                .map(|c| c.predicts_unsafe(&input.rgb))
-                .transpose()?,
-            _ => None,
-        };
-        let verdict = rule.decide_with(&Situation::of(obs), policy_cmd, expert_cmd, predicted);
+        let verdict = watch.decide(&mut rule, obs, input, policy_cmd, expert_cmd)?;
         let s = Supervised {
             policy_cmd,
             expert_cmd,
@@ -172,6 +159,39 @@ pub fn drive_supervised_from(
         takeovers: rule.takeovers(),
         expert_decisions,
     })
+}
+
+/// `policy` alone at the wheel on `track`, with the expert and `watch` looking on but
+/// never taking over: the unsupervised run, and whether the supervised run of the same
+/// seed ([`drive_supervised`]) would have had a takeover. Where it would not, that run is
+/// this one, bit for bit, with no takeovers: up to a first takeover both apply the
+/// policy's command from the same states and give the expert and the rule the same
+/// inputs in the same order (one verdict function serves both), so the evaluation need not
+/// drive it. After a takeover the two part, and only the first is watched.
+pub fn drive_watched(
+    track: &Track,
+    cfg: &SimConfig,
+    seed: u64,
+    renderer: &mut Renderer,
+    policy: &mut dyn Driver,
+    watch: Watch<'_>,
+) -> Result<(RunRecord, bool)> {
+    let mut rule = watch.rule()?;
+    let mut expert = PurePursuit::default();
+    policy.reset();
+    let mut took_over = false;
+    let record = drive_with_camera_from(track, cfg, seed, 0.0, renderer, |obs, input| {
+        let policy_cmd = policy.steer(obs);
+        if !took_over && policy_cmd.is_finite() {
+            let expert_cmd = expert.command(obs);
+            let verdict = watch.decide(&mut rule, obs, input, policy_cmd, expert_cmd)?;
+            took_over = verdict.control == InControl::Expert;
+        }
+        // A non-finite command fails the run in the camera loop, as it fails the
+        // supervised run.
+        Ok(Some(policy_cmd))
+    })?;
+    Ok((record, took_over))
 }
 
 /// What to collect in one supervised run.
@@ -201,6 +221,40 @@ pub struct Watch<'a> {
     pub criterion: Criterion,
     /// SafeDAgger's learned safety classifier, for [`Criterion::Classifier`].
     pub classifier: Option<&'a SafetyClassifier>,
+}
+
+impl Watch<'_> {
+    /// A fresh rule for one run; an error where the classifier criterion has no
+    /// classifier.
+    fn rule(&self) -> Result<SafetyRule> {
+        if self.criterion == Criterion::Classifier && self.classifier.is_none() {
+            return Err(crate::error::ImitationError::setting(
+                "collection.safety",
+                "the classifier criterion needs a safety classifier",
+            ));
+        }
+        Ok(SafetyRule::new(*self.safety, self.criterion))
+    }
+
+    /// The rule's verdict at one decision (the classifier, where it is the criterion,
+    /// reading the model input).
+    fn decide(
+        &self,
+        rule: &mut SafetyRule,
+        obs: &Observation<'_>,
+        input: &Image,
+        policy_cmd: f64,
+        expert_cmd: f64,
+    ) -> Result<Verdict> {
+        let predicted = match self.criterion {
+            Criterion::Classifier => self
+                .classifier
+                .map(|c| c.predicts_unsafe(&input.rgb))
+                .transpose()?,
+            _ => None,
+        };
+        Ok(rule.decide_with(&Situation::of(obs), policy_cmd, expert_cmd, predicted))
+    }
 }
 
 impl CollectPlan {

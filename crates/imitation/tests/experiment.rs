@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use lanekeep_imitation::Dataset;
 use lanekeep_imitation::experiment::collect::collect;
-use lanekeep_imitation::experiment::workers::NamedTrack;
+use lanekeep_imitation::experiment::workers::{NamedTrack, SupervisedRuns, evaluate_with};
 use lanekeep_imitation::experiment::{
     Algorithm, ExperimentConfig, ExperimentDir, Mode, Part, Phase, Results, RunOptions, RunResult,
     run_experiment,
@@ -693,4 +693,46 @@ fn the_test_track_under_another_name_is_no_training_track() {
         .collect();
     assert_eq!(left, vec![lanekeep_imitation::LOCK_FILE.to_string()]);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The evaluation drives a supervised run only where the watching rule would take over.
+/// Its results (and trajectories) must equal those of driving every supervised run after
+/// its unsupervised one, and its progress must still reach its total. The untrained
+/// model here needs most of its supervised runs; where the rule never acts, see
+/// `supervise.rs`'s `a_watched_run_is_the_supervised_run_wherever_the_rule_never_takes_over`.
+#[test]
+fn the_evaluation_drives_only_the_supervised_runs_that_differ_and_gives_the_same_results() {
+    let mut cfg = ExperimentConfig::preset("tiny", &repo()).unwrap();
+    cfg.evaluation.runs = 2;
+    assert!(cfg.evaluation.takeovers);
+    let tracks = named_tracks(&cfg);
+    let net = PilotNet::new(Architecture::default(), 5, &candle_core::Device::Cpu).unwrap();
+    let eval = |supervised| {
+        let last = std::sync::Mutex::new((0, 0));
+        let e = evaluate_with(
+            &cfg,
+            &tracks,
+            &net,
+            Algorithm::Naive,
+            1,
+            &|d, n| {
+                let mut l = last.lock().unwrap();
+                *l = (*l).max((d, n));
+            },
+            supervised,
+        )
+        .unwrap();
+        (e, last.into_inner().unwrap())
+    };
+    let (every, every_progress) = eval(SupervisedRuns::Every);
+    let (fewer, fewer_progress) = eval(SupervisedRuns::WhereTheRuleActs);
+    assert_eq!(every.len(), 6);
+    assert_eq!(every_progress, (12, 12));
+    assert_eq!(fewer_progress, (12, 12));
+    let takeovers: Vec<Option<u32>> = every.iter().map(|e| e.result.takeovers).collect();
+    assert!(takeovers.iter().any(|k| *k > Some(0)), "{takeovers:?}");
+    for (a, b) in every.iter().zip(&fewer) {
+        assert_eq!(a.result, b.result);
+        assert_eq!(a.record, b.record);
+    }
 }

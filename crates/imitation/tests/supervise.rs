@@ -3,10 +3,12 @@
 use std::path::Path;
 
 use candle_core::Device;
-use lanekeep_imitation::{Criterion, InControl, PolicyDriver, SafetyConfig, drive_supervised};
+use lanekeep_imitation::{
+    Criterion, InControl, PolicyDriver, SafetyConfig, Watch, drive_supervised, drive_watched,
+};
 use lanekeep_policy::{Architecture, PilotNet};
 use lanekeep_render::{Backend, CameraConfig, Renderer, SceneConfig};
-use lanekeep_sim::{Constant, EndReason, SimConfig};
+use lanekeep_sim::{Constant, Driver, EndReason, PurePursuit, SimConfig};
 use lanekeep_track::Track;
 
 fn fixture(name: &str) -> Track {
@@ -264,4 +266,50 @@ fn a_model_that_outputs_nan_fails_the_run_instead_of_steering_straight() {
     .unwrap_err()
     .to_string();
     assert!(err.contains("decision 0") && err.contains("NaN"), "{err}");
+}
+
+/// The evaluation skips a supervised run where the watched unsupervised run says the rule
+/// never acted: that run must then be the supervised run, bit for bit, with no takeovers.
+/// And where the rule acts, the watched run must say so (the supervised run is driven).
+#[test]
+fn a_watched_run_is_the_supervised_run_wherever_the_rule_never_takes_over() {
+    let cfg = SimConfig::default();
+    let safety = SafetyConfig::default();
+    for criterion in [Criterion::Supervisor, Criterion::Disagreement] {
+        let watch = Watch {
+            safety: &safety,
+            criterion,
+            classifier: None,
+        };
+        for name in ["short_curves", "short_sharp"] {
+            let t = fixture(name);
+            let mut r = renderer(&t);
+            // The expert at the wheel: the rule never acts.
+            let supervised = |driver: &mut dyn Driver, r: &mut Renderer| {
+                drive_supervised(&t, &cfg, 4, r, driver, &safety, criterion, |_, _, _| {
+                    Ok(true)
+                })
+                .unwrap()
+            };
+            let (watched, acted) =
+                drive_watched(&t, &cfg, 4, &mut r, &mut PurePursuit::default(), watch).unwrap();
+            let full = supervised(&mut PurePursuit::default(), &mut r);
+            assert!(!acted, "{name} {criterion:?}");
+            assert_eq!(full.takeovers, 0, "{name} {criterion:?}");
+            assert!(watched.finished, "{name}: {:?}", watched.end);
+            assert_eq!(watched, full.record, "{name} {criterion:?}");
+            // A policy that always steers left: the rule acts, and the runs part.
+            let (alone, acted) =
+                drive_watched(&t, &cfg, 4, &mut r, &mut Constant(0.15), watch).unwrap();
+            let full = supervised(&mut Constant(0.15), &mut r);
+            assert!(acted, "{name} {criterion:?}");
+            assert!(full.takeovers > 0);
+            assert_ne!(alone, full.record);
+            // Watching never steers: the watched run is the policy's run alone.
+            let plain =
+                lanekeep_imitation::drive_with_camera(&t, &cfg, 4, &mut r, |_, _| Ok(Some(0.15)))
+                    .unwrap();
+            assert_eq!(alone, plain, "{name} {criterion:?}");
+        }
+    }
 }

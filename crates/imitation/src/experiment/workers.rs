@@ -13,8 +13,8 @@ use super::config::{Algorithm, ExperimentConfig};
 use super::results::RunResult;
 use crate::camera_loop::drive_with_camera;
 use crate::error::{ImitationError, Result};
-use crate::round::run_round;
-use crate::supervise::{PolicyDriver, drive_supervised};
+use crate::round::{run_round, run_round_then};
+use crate::supervise::{PolicyDriver, Watch, drive_supervised_from, drive_watched};
 
 /// A loaded track and its name in results.
 pub struct NamedTrack {
@@ -46,10 +46,26 @@ pub struct Evaluated {
     pub record: RunRecord,
 }
 
+/// Which of the evaluation's supervised runs (`evaluation.takeovers`) are driven. Both
+/// give the same results, bit for bit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SupervisedRuns {
+    /// Only those the rule would interrupt: each unsupervised run is driven with the rule
+    /// watching ([`drive_watched`]), and where it would never have taken over, the
+    /// supervised run of the same seed is that run, with no takeovers. A model that
+    /// finishes cleanly is evaluated in half the drives.
+    #[default]
+    WhereTheRuleActs,
+    /// Every one, after the unsupervised run: the evaluation as it was, kept to test and
+    /// measure the default against.
+    Every,
+}
+
 /// The evaluation round: `net` drives every track `evaluation.runs` times alone (distance
 /// driven) and, with `evaluation.takeovers`, once more per run under the collection's
-/// safety criterion (takeovers needed). Runs go in parallel; each has its own seed, the same for every
-/// algorithm and iteration, so results do not depend on the thread count.
+/// safety criterion (takeovers needed), where that run differs from the first
+/// ([`SupervisedRuns::WhereTheRuleActs`]). Runs go in parallel; each has its own seed, the
+/// same for every algorithm and iteration, so results do not depend on the thread count.
 pub fn evaluate(
     cfg: &ExperimentConfig,
     tracks: &[NamedTrack],
@@ -58,27 +74,68 @@ pub fn evaluate(
     iteration: u32,
     progress: &(dyn Fn(u64, u64) + Sync),
 ) -> Result<Vec<Evaluated>> {
-    let names: Vec<(&str, &Track)> = tracks.iter().map(|t| (t.stem.as_str(), &t.track)).collect();
-    let variants = if cfg.evaluation.takeovers { 2 } else { 1 };
-    let outcomes: Vec<(RunRecord, Option<Takeovers>)> = run_round(
-        &names,
-        cfg.evaluation.runs,
-        variants,
-        cfg.seed,
-        Some((&cfg.camera, cfg.backend)),
+    evaluate_with(
+        cfg,
+        tracks,
+        net,
+        algorithm,
+        iteration,
         progress,
-        |job, renderer| {
-            let renderer = renderer.expect("the camera is on");
-            if job.variant == 1 {
+        SupervisedRuns::default(),
+    )
+}
+
+/// [`evaluate`], driving the supervised runs that `supervised` says.
+pub fn evaluate_with(
+    cfg: &ExperimentConfig,
+    tracks: &[NamedTrack],
+    net: &PilotNet,
+    algorithm: Algorithm,
+    iteration: u32,
+    progress: &(dyn Fn(u64, u64) + Sync),
+    supervised: SupervisedRuns,
+) -> Result<Vec<Evaluated>> {
+    let names: Vec<(&str, &Track)> = tracks.iter().map(|t| (t.stem.as_str(), &t.track)).collect();
+    let camera = Some((&cfg.camera, cfg.backend));
+    let watch = Watch {
+        safety: &cfg.safety,
+        criterion: cfg.collection.safety.evaluation_criterion(),
+        classifier: None,
+    };
+    let outcomes: Vec<(RunRecord, Option<Takeovers>)> = if cfg.evaluation.takeovers {
+        run_round_then(
+            &names,
+            cfg.evaluation.runs,
+            cfg.seed,
+            camera,
+            progress,
+            |job, renderer| {
+                let renderer = renderer.expect("the camera is on");
+                match supervised {
+                    SupervisedRuns::WhereTheRuleActs => drive_watched(
+                        job.track,
+                        &cfg.sim,
+                        job.seed,
+                        renderer,
+                        &mut PolicyDriver::new(net),
+                        watch,
+                    ),
+                    SupervisedRuns::Every => Ok((
+                        drive_policy(job.track, &cfg.sim, job.seed, renderer, net)?,
+                        true,
+                    )),
+                }
+            },
+            |job, renderer, _| {
                 let mut at = Vec::new();
-                let run = drive_supervised(
+                let run = drive_supervised_from(
                     job.track,
                     &cfg.sim,
                     job.seed,
-                    renderer,
+                    0.0,
+                    renderer.expect("the camera is on"),
                     &mut PolicyDriver::new(net),
-                    &cfg.safety,
-                    cfg.collection.safety.evaluation_criterion(),
+                    watch,
                     |obs, _, s| {
                         if s.verdict.takeover.is_some() {
                             at.push(obs.frenet.s);
@@ -86,54 +143,62 @@ pub fn evaluate(
                         Ok(true)
                     },
                 )?;
-                Ok((run.record, Some((run.takeovers, at))))
-            } else {
-                let rec = drive_policy(job.track, &cfg.sim, job.seed, renderer, net)?;
-                Ok((rec, None))
-            }
-        },
-    )?;
-    let jobs: Vec<(usize, u32)> = (0..tracks.len())
-        .flat_map(|t| {
-            (1..=cfg.evaluation.runs).flat_map(move |r| (0..variants).map(move |_| (t, r)))
-        })
-        .collect();
-    let mut out = Vec::new();
-    let mut it = jobs.iter().zip(outcomes);
-    while let Some((&(t, r), (record, _))) = it.next() {
-        let takeovers = if cfg.evaluation.takeovers {
-            it.next().and_then(|(_, (_, k))| k)
-        } else {
-            None
-        };
-        let nt = &tracks[t];
-        out.push(Evaluated {
-            result: RunResult {
-                algorithm,
-                iteration,
-                track: nt.stem.clone(),
-                test_track: nt.test,
-                extra_track: nt.extra,
-                run: r,
-                seed: record.seed,
-                distance_m: record.distance_m,
-                progress_m: record.progress_m,
-                track_length_m: nt.track.length(),
-                finished: record.finished,
-                end: record.end.as_str().to_string(),
-                end_s_m: record.end_s,
-                end_x_m: record.end_x,
-                end_y_m: record.end_y,
-                duration_s: record.duration_s,
-                max_abs_lateral_m: record.max_abs_lateral_m,
-                mean_abs_lateral_m: record.mean_abs_lateral_m,
-                takeovers: takeovers.as_ref().map(|k| k.0),
-                takeover_s_m: takeovers.map(|k| k.1).unwrap_or_default(),
+                Ok((run.takeovers, at))
             },
-            record,
-        });
-    }
-    Ok(out)
+        )?
+        .into_iter()
+        // No second drive: the rule never acted, so no takeovers.
+        .map(|(record, k)| (record, Some(k.unwrap_or_default())))
+        .collect()
+    } else {
+        run_round(
+            &names,
+            cfg.evaluation.runs,
+            1,
+            cfg.seed,
+            camera,
+            progress,
+            |job, renderer| {
+                let renderer = renderer.expect("the camera is on");
+                Ok((
+                    drive_policy(job.track, &cfg.sim, job.seed, renderer, net)?,
+                    None,
+                ))
+            },
+        )?
+    };
+    let jobs = (0..tracks.len()).flat_map(|t| (1..=cfg.evaluation.runs).map(move |r| (t, r)));
+    Ok(jobs
+        .zip(outcomes)
+        .map(|((t, r), (record, takeovers))| {
+            let nt = &tracks[t];
+            Evaluated {
+                result: RunResult {
+                    algorithm,
+                    iteration,
+                    track: nt.stem.clone(),
+                    test_track: nt.test,
+                    extra_track: nt.extra,
+                    run: r,
+                    seed: record.seed,
+                    distance_m: record.distance_m,
+                    progress_m: record.progress_m,
+                    track_length_m: nt.track.length(),
+                    finished: record.finished,
+                    end: record.end.as_str().to_string(),
+                    end_s_m: record.end_s,
+                    end_x_m: record.end_x,
+                    end_y_m: record.end_y,
+                    duration_s: record.duration_s,
+                    max_abs_lateral_m: record.max_abs_lateral_m,
+                    mean_abs_lateral_m: record.mean_abs_lateral_m,
+                    takeovers: takeovers.as_ref().map(|k| k.0),
+                    takeover_s_m: takeovers.map(|k| k.1).unwrap_or_default(),
+                },
+                record,
+            }
+        })
+        .collect())
 }
 
 /// The policy alone at the wheel, seeing the camera.
