@@ -13,7 +13,7 @@ use super::config::{Algorithm, ExperimentConfig};
 use super::results::RunResult;
 use crate::camera_loop::drive_with_camera;
 use crate::error::{ImitationError, Result};
-use crate::round::{run_round, run_round_then};
+use crate::round::run_round_then;
 use crate::supervise::{PolicyDriver, Watch, drive_supervised_from, drive_watched};
 
 /// A loaded track and its name in results.
@@ -102,71 +102,54 @@ pub fn evaluate_with(
         criterion: cfg.collection.safety.evaluation_criterion(),
         classifier: None,
     };
-    let outcomes: Vec<(RunRecord, Option<Takeovers>)> = if cfg.evaluation.takeovers {
-        run_round_then(
-            &names,
-            cfg.evaluation.runs,
-            cfg.seed,
-            camera,
-            progress,
-            |job, renderer| {
-                let renderer = renderer.expect("the camera is on");
-                match supervised {
-                    SupervisedRuns::WhereTheRuleActs => drive_watched(
-                        job.track,
-                        &cfg.sim,
-                        job.seed,
-                        renderer,
-                        &mut PolicyDriver::new(net),
-                        watch,
-                    ),
-                    SupervisedRuns::Every => Ok((
-                        drive_policy(job.track, &cfg.sim, job.seed, renderer, net)?,
-                        true,
-                    )),
-                }
-            },
-            |job, renderer, _| {
-                let mut at = Vec::new();
-                let run = drive_supervised_from(
+    let takeovers = cfg.evaluation.takeovers;
+    // Each run alone, and whether its supervised run must be driven too.
+    let outcomes: Vec<(RunRecord, Option<Takeovers>)> = run_round_then(
+        &names,
+        cfg.evaluation.runs,
+        cfg.seed,
+        camera,
+        progress,
+        |job, renderer| {
+            let renderer = renderer.expect("the camera is on");
+            let alone = |renderer| drive_policy(job.track, &cfg.sim, job.seed, renderer, net);
+            match (takeovers, supervised) {
+                (false, _) => Ok((alone(renderer)?, false)),
+                (true, SupervisedRuns::Every) => Ok((alone(renderer)?, true)),
+                (true, SupervisedRuns::WhereTheRuleActs) => drive_watched(
                     job.track,
                     &cfg.sim,
                     job.seed,
-                    0.0,
-                    renderer.expect("the camera is on"),
+                    renderer,
                     &mut PolicyDriver::new(net),
                     watch,
-                    |obs, _, s| {
-                        if s.verdict.takeover.is_some() {
-                            at.push(obs.frenet.s);
-                        }
-                        Ok(true)
-                    },
-                )?;
-                Ok((run.takeovers, at))
-            },
-        )?
-        .into_iter()
-        // No second drive: the rule never acted, so no takeovers.
-        .map(|(record, k)| (record, Some(k.unwrap_or_default())))
-        .collect()
-    } else {
-        run_round(
-            &names,
-            cfg.evaluation.runs,
-            1,
-            cfg.seed,
-            camera,
-            progress,
-            |job, renderer| {
-                let renderer = renderer.expect("the camera is on");
-                Ok((
-                    drive_policy(job.track, &cfg.sim, job.seed, renderer, net)?,
-                    None,
-                ))
-            },
-        )?
-    };
+                ),
+            }
+        },
+        |job, renderer, _| {
+            let mut at = Vec::new();
+            let run = drive_supervised_from(
+                job.track,
+                &cfg.sim,
+                job.seed,
+                0.0,
+                renderer.expect("the camera is on"),
+                &mut PolicyDriver::new(net),
+                watch,
+                |obs, _, s| {
+                    if s.verdict.takeover.is_some() {
+                        at.push(obs.frenet.s);
+                    }
+                    Ok(true)
+                },
+            )?;
+            Ok((run.takeovers, at))
+        },
+    )?
+    .into_iter()
+    // With takeovers counted, no second drive means the rule never acted: none.
+    .map(|(record, k)| (record, takeovers.then(|| k.unwrap_or_default())))
+    .collect();
     let jobs = (0..tracks.len()).flat_map(|t| (1..=cfg.evaluation.runs).map(move |r| (t, r)));
     Ok(jobs
         .zip(outcomes)
