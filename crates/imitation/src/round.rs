@@ -160,3 +160,100 @@ fn drive<T>(
         None => run(job, None),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::AtomicUsize;
+
+    /// Second drives run exactly where the first asked for one, with the first's result
+    /// and the same seed; results come back in (track, run) order whatever the thread
+    /// count, and progress counts a second drive not needed as done.
+    #[test]
+    fn a_second_drive_runs_only_where_the_first_asks_for_it() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures");
+        let a = Track::load(dir.join("short_straight.toml")).unwrap();
+        let b = Track::load(dir.join("short_curves.toml")).unwrap();
+        let tracks = [("a", &a), ("b", &b)];
+        for threads in [1, 2, 3] {
+            let seconds = AtomicUsize::new(0);
+            let last = Mutex::new((0, 0));
+            let out = crate::lanes::in_pool(threads, || {
+                run_round_then(
+                    &tracks,
+                    3,
+                    11,
+                    None,
+                    &|d, n| {
+                        let mut l = last.lock().unwrap();
+                        *l = (*l).max((d, n));
+                    },
+                    |job, r| {
+                        assert!(r.is_none() && job.variant == 0);
+                        Ok(((job.track_index, job.run, job.seed), job.run != 2))
+                    },
+                    |job, _, first: &(usize, u32, u64)| {
+                        seconds.fetch_add(1, Ordering::SeqCst);
+                        assert_eq!(job.variant, 1);
+                        assert_eq!((job.track_index, job.run, job.seed), *first);
+                        Ok(job.run * 10)
+                    },
+                )
+                .unwrap()
+            });
+            let got: Vec<(usize, u32, Option<u32>)> =
+                out.iter().map(|((t, r, _), u)| (*t, *r, *u)).collect();
+            assert_eq!(
+                got,
+                [
+                    (0, 1, Some(10)),
+                    (0, 2, None),
+                    (0, 3, Some(30)),
+                    (1, 1, Some(10)),
+                    (1, 2, None),
+                    (1, 3, Some(30)),
+                ],
+                "{threads} threads"
+            );
+            assert_eq!(seconds.load(Ordering::SeqCst), 4, "{threads} threads");
+            assert_eq!(last.into_inner().unwrap(), (12, 12));
+            // The seeds are the round's, as run_round gives them.
+            let seeds = run_round(&tracks, 3, 1, 11, None, &|_, _| {}, |job, _| Ok(job.seed));
+            let firsts: Vec<u64> = out.iter().map(|((_, _, s), _)| *s).collect();
+            assert_eq!(firsts, seeds.unwrap());
+        }
+    }
+
+    /// An error ends the round with that error, whichever drive it came from.
+    #[test]
+    fn an_error_in_either_drive_is_the_rounds_error() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures");
+        let a = Track::load(dir.join("short_straight.toml")).unwrap();
+        let tracks = [("a", &a)];
+        let fail = |what: &str| crate::error::ImitationError::setting("test", what);
+        for second in [false, true] {
+            let e = run_round_then(
+                &tracks,
+                4,
+                1,
+                None,
+                &|_, _| {},
+                |job, _| {
+                    if !second && job.run == 3 {
+                        return Err(fail("first"));
+                    }
+                    Ok(((), true))
+                },
+                |job, _, _| {
+                    if second && job.run == 2 {
+                        return Err(fail("second"));
+                    }
+                    Ok(())
+                },
+            )
+            .unwrap_err()
+            .to_string();
+            assert!(e.contains(if second { "second" } else { "first" }), "{e}");
+        }
+    }
+}
