@@ -36,10 +36,23 @@ pub fn drive_with_camera_from(
     seed: u64,
     start_s: f64,
     renderer: &mut Renderer,
+    decide: impl FnMut(&Observation<'_>, &Image) -> Result<Option<f64>>,
+) -> Result<RunRecord> {
+    continue_with_camera(
+        Simulation::new_at(track, cfg, seed, start_s)?,
+        renderer,
+        decide,
+    )
+}
+
+/// [`drive_with_camera`] from the episode `sim` as it stands (a [`replay`]'s), the
+/// record covering the whole episode.
+pub fn continue_with_camera(
+    mut sim: Simulation<'_>,
+    renderer: &mut Renderer,
     mut decide: impl FnMut(&Observation<'_>, &Image) -> Result<Option<f64>>,
 ) -> Result<RunRecord> {
     let cam = *renderer.camera();
-    let mut sim = Simulation::new_at(track, cfg, seed, start_s)?;
     loop {
         let pose = camera_pose(&cam, &sim.observe(None).body);
         let input = renderer.render_input(&pose)?;
@@ -55,7 +68,7 @@ pub fn drive_with_camera_from(
                 return Err(ImitationError::Failed {
                     what: format!(
                         "{} at decision {} (s = {:.1} m)",
-                        track.source().display(),
+                        obs.track.source().display(),
                         obs.decision,
                         obs.frenet.s
                     ),
@@ -69,4 +82,32 @@ pub fn drive_with_camera_from(
         }
     }
     Ok(sim.into_record())
+}
+
+/// The episode of `seed` on `track` from the route start after `commands`, one per
+/// decision, were applied: bit for bit the state (and the record so far) of the run that
+/// steered so and went on, whoever steered it, reached by the physics alone, with no
+/// camera and no driver. An error where the episode ends at one of them.
+pub fn replay<'t>(
+    track: &'t Track,
+    cfg: &SimConfig,
+    seed: u64,
+    commands: &[f64],
+) -> Result<Simulation<'t>> {
+    let mut sim = Simulation::new(track, cfg, seed)?;
+    for (k, &steer) in commands.iter().enumerate() {
+        if let Some(end) = sim.step_decision(steer) {
+            return Err(ImitationError::Failed {
+                what: format!("{} replaying seed {seed}", track.source().display()),
+                reason: format!(
+                    "the episode ended ({}) at decision {} of the {} commands replayed, \
+                     so no run that went on after them applied them",
+                    end.as_str(),
+                    k + 1,
+                    commands.len()
+                ),
+            });
+        }
+    }
+    Ok(sim)
 }

@@ -44,7 +44,9 @@ pub mod turns;
 
 pub use budget::Budget;
 pub use buffered::BufferedRun;
-pub use camera_loop::{camera_pose, drive_with_camera, drive_with_camera_from};
+pub use camera_loop::{
+    camera_pose, continue_with_camera, drive_with_camera, drive_with_camera_from, replay,
+};
 pub use classifier::{SafetyClassifier, safety_targets, train_classifier};
 pub use dataset::{Controller, Dataset, DatasetWriter, FrameShape, Manifest, SampleMeta};
 pub use error::{ImitationError, Result};
@@ -59,6 +61,6 @@ pub use safety::{
     time_to_line_crossing,
 };
 pub use supervise::{
-    CollectPlan, PolicyDriver, Supervised, SupervisedRun, Watch, collect_supervised,
-    drive_supervised, drive_supervised_from, drive_watched,
+    CollectPlan, FirstTakeover, PolicyDriver, Supervised, SupervisedRun, Watch, collect_supervised,
+    drive_supervised, drive_supervised_from, drive_watched, resume_supervised,
 };

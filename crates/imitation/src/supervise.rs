@@ -3,12 +3,12 @@
 
 use lanekeep_policy::PilotNet;
 use lanekeep_render::{Image, Renderer};
-use lanekeep_sim::{Driver, Observation, PurePursuit, RunRecord, SimConfig};
+use lanekeep_sim::{Driver, Observation, PurePursuit, RunRecord, SimConfig, Simulation};
 use lanekeep_track::Track;
 
 use crate::budget::Budget;
 use crate::buffered::BufferedRun;
-use crate::camera_loop::drive_with_camera_from;
+use crate::camera_loop::{continue_with_camera, drive_with_camera_from, replay};
 use crate::classifier::SafetyClassifier;
 use crate::error::Result;
 use crate::safety::{Criterion, InControl, SafetyConfig, SafetyRule, Situation, Verdict};
@@ -116,20 +116,48 @@ pub fn drive_supervised_from(
     renderer: &mut Renderer,
     policy: &mut dyn Driver,
     watch: Watch<'_>,
+    on_decision: impl FnMut(&Observation<'_>, &Image, &Supervised) -> Result<bool>,
+) -> Result<SupervisedRun> {
+    // The rule first: its error (no classifier) comes before the episode's.
+    let rule = watch.rule()?;
+    let at = Resumed {
+        sim: Simulation::new_at(track, cfg, seed, start_s)?,
+        rule,
+        expert: PurePursuit::default(),
+    };
+    supervise(at, renderer, policy, watch, on_decision)
+}
+
+/// A supervised run's state at a decision: the episode, the rule and the expert.
+struct Resumed<'t> {
+    sim: Simulation<'t>,
+    rule: SafetyRule,
+    expert: PurePursuit,
+}
+
+/// The supervised loop of [`drive_supervised_from`] from `at` on.
+fn supervise(
+    at: Resumed<'_>,
+    renderer: &mut Renderer,
+    policy: &mut dyn Driver,
+    watch: Watch<'_>,
     mut on_decision: impl FnMut(&Observation<'_>, &Image, &Supervised) -> Result<bool>,
 ) -> Result<SupervisedRun> {
-    let mut rule = watch.rule()?;
-    let mut expert = PurePursuit::default();
+    let Resumed {
+        sim,
+        mut rule,
+        mut expert,
+    } = at;
     policy.reset();
     let mut expert_decisions = 0;
-    let record = drive_with_camera_from(track, cfg, seed, start_s, renderer, |obs, input| {
+    let record = continue_with_camera(sim, renderer, |obs, input| {
         let policy_cmd = policy.steer(obs);
         if !policy_cmd.is_finite() {
             // Even while the expert steers: the model is broken, not merely wrong.
             return Err(crate::error::ImitationError::Failed {
                 what: format!(
                     "{} at decision {} (s = {:.1} m)",
-                    track.source().display(),
+                    obs.track.source().display(),
                     obs.decision,
                     obs.frenet.s
                 ),
@@ -161,13 +189,34 @@ pub fn drive_supervised_from(
     })
 }
 
+/// Where a watched run's rule would first have taken over ([`drive_watched`]): what the
+/// supervised run of the same seed needs to start there ([`resume_supervised`]) instead
+/// of driving again the decisions before it, which it shares with the watched run.
+#[derive(Debug, Clone)]
+pub struct FirstTakeover {
+    seed: u64,
+    /// The policy's commands at the decisions before it, as applied.
+    commands: Vec<f64>,
+    /// The rule and the expert just before its decision.
+    rule: SafetyRule,
+    expert: PurePursuit,
+}
+
+impl FirstTakeover {
+    /// The decision at which the rule takes over (0: the first).
+    pub fn decision(&self) -> u64 {
+        self.commands.len() as u64
+    }
+}
+
 /// `policy` alone at the wheel on `track`, with the expert and `watch` looking on but
-/// never taking over: the unsupervised run, and whether the supervised run of the same
-/// seed ([`drive_supervised`]) would have had a takeover. Where it would not, that run is
-/// this one, bit for bit, with no takeovers: up to a first takeover both apply the
-/// policy's command from the same states and give the expert and the rule the same
-/// inputs in the same order (one verdict function serves both), so the evaluation need not
-/// drive it. After a takeover the two part, and only the first is watched.
+/// never taking over: the unsupervised run, and where the supervised run of the same
+/// seed ([`drive_supervised`]) would first have had a takeover (`None`: never). Up to a
+/// first takeover both apply the policy's command from the same states and give the
+/// expert and the rule the same inputs in the same order (one verdict function serves
+/// both), so where there is none the supervised run is this one, bit for bit, with no
+/// takeovers, and where there is one it can start there ([`resume_supervised`]). After
+/// it the two part, and only the first is watched.
 pub fn drive_watched(
     track: &Track,
     cfg: &SimConfig,
@@ -175,23 +224,58 @@ pub fn drive_watched(
     renderer: &mut Renderer,
     policy: &mut dyn Driver,
     watch: Watch<'_>,
-) -> Result<(RunRecord, bool)> {
+) -> Result<(RunRecord, Option<FirstTakeover>)> {
     let mut rule = watch.rule()?;
     let mut expert = PurePursuit::default();
     policy.reset();
-    let mut took_over = false;
+    let mut commands = Vec::new();
+    let mut first = None;
     let record = drive_with_camera_from(track, cfg, seed, 0.0, renderer, |obs, input| {
         let policy_cmd = policy.steer(obs);
-        if !took_over && policy_cmd.is_finite() {
+        if first.is_none() && policy_cmd.is_finite() {
+            let before = (rule.clone(), expert.clone());
             let expert_cmd = expert.command(obs);
             let verdict = watch.decide(&mut rule, obs, input, policy_cmd, expert_cmd)?;
-            took_over = verdict.control == InControl::Expert;
+            if verdict.control == InControl::Expert {
+                first = Some(FirstTakeover {
+                    seed,
+                    commands: std::mem::take(&mut commands),
+                    rule: before.0,
+                    expert: before.1,
+                });
+            } else {
+                commands.push(policy_cmd);
+            }
         }
         // A non-finite command fails the run in the camera loop, as it fails the
         // supervised run.
         Ok(Some(policy_cmd))
     })?;
-    Ok((record, took_over))
+    Ok((record, first))
+}
+
+/// The supervised run of [`drive_watched`]'s run on `track` with `cfg`, watched by the
+/// same `watch`, from its first takeover `from` on: the decisions before it are replayed
+/// by the physics alone ([`replay`]), with no camera, network, expert or rule, and the
+/// expert and the rule resume as they were there. The result, and `on_decision`'s calls
+/// from that decision on, are [`drive_supervised_from`]'s from the route start, bit for
+/// bit, for a `policy` whose command depends on the frame alone (a [`PolicyDriver`]'s):
+/// it is asked only from the takeover on.
+pub fn resume_supervised(
+    track: &Track,
+    cfg: &SimConfig,
+    renderer: &mut Renderer,
+    policy: &mut dyn Driver,
+    watch: Watch<'_>,
+    from: &FirstTakeover,
+    on_decision: impl FnMut(&Observation<'_>, &Image, &Supervised) -> Result<bool>,
+) -> Result<SupervisedRun> {
+    let at = Resumed {
+        sim: replay(track, cfg, from.seed, &from.commands)?,
+        rule: from.rule.clone(),
+        expert: from.expert.clone(),
+    };
+    supervise(at, renderer, policy, watch, on_decision)
 }
 
 /// What to collect in one supervised run.

@@ -4,11 +4,12 @@ use std::path::Path;
 
 use candle_core::Device;
 use lanekeep_imitation::{
-    Criterion, InControl, PolicyDriver, SafetyConfig, Watch, drive_supervised, drive_watched,
+    Criterion, InControl, PolicyDriver, SafetyConfig, Supervised, Watch, drive_supervised,
+    drive_watched, resume_supervised,
 };
 use lanekeep_policy::{Architecture, PilotNet};
-use lanekeep_render::{Backend, CameraConfig, Renderer, SceneConfig};
-use lanekeep_sim::{Constant, Driver, EndReason, PurePursuit, SimConfig};
+use lanekeep_render::{Backend, CameraConfig, Image, Renderer, SceneConfig};
+use lanekeep_sim::{Constant, Driver, EndReason, Observation, PurePursuit, SimConfig};
 use lanekeep_track::Track;
 
 fn fixture(name: &str) -> Track {
@@ -291,18 +292,18 @@ fn a_watched_run_is_the_supervised_run_wherever_the_rule_never_takes_over() {
                 })
                 .unwrap()
             };
-            let (watched, acted) =
+            let (watched, first) =
                 drive_watched(&t, &cfg, 4, &mut r, &mut PurePursuit::default(), watch).unwrap();
             let full = supervised(&mut PurePursuit::default(), &mut r);
-            assert!(!acted, "{name} {criterion:?}");
+            assert!(first.is_none(), "{name} {criterion:?}");
             assert_eq!(full.takeovers, 0, "{name} {criterion:?}");
             assert!(watched.finished, "{name}: {:?}", watched.end);
             assert_eq!(watched, full.record, "{name} {criterion:?}");
             // A policy that always steers left: the rule acts, and the runs part.
-            let (alone, acted) =
+            let (alone, first) =
                 drive_watched(&t, &cfg, 4, &mut r, &mut Constant(0.15), watch).unwrap();
             let full = supervised(&mut Constant(0.15), &mut r);
-            assert!(acted, "{name} {criterion:?}");
+            assert!(first.is_some(), "{name} {criterion:?}");
             assert!(full.takeovers > 0);
             assert_ne!(alone, full.record);
             // Watching never steers: the watched run is the policy's run alone.
@@ -312,4 +313,137 @@ fn a_watched_run_is_the_supervised_run_wherever_the_rule_never_takes_over() {
             assert_eq!(alone, plain, "{name} {criterion:?}");
         }
     }
+}
+
+/// A lane keeper that steers from where the car is alone (no state between calls, as
+/// resuming needs), too weakly for curves and with a bias: it drifts, and the rule takes
+/// over late in the run rather than at once.
+struct Drifting(f64);
+
+impl Driver for Drifting {
+    fn name(&self) -> &str {
+        "drifting"
+    }
+    fn steer(&mut self, obs: &Observation<'_>) -> f64 {
+        let f = &obs.frenet;
+        (self.0 - 0.3 * f.lateral_offset - 0.8 * f.heading_error).clamp(-1.0, 1.0)
+    }
+}
+
+/// A fresh policy for each drive of a case.
+type NewPolicy = fn() -> Box<dyn Driver>;
+
+/// Every decision a supervised run reports: its number, where, and what was decided.
+type Calls = Vec<(u64, f64, Supervised)>;
+
+/// An `on_decision` that logs into `calls` and goes on.
+fn log(
+    calls: &mut Calls,
+) -> impl FnMut(&Observation<'_>, &Image, &Supervised) -> lanekeep_imitation::Result<bool> + '_ {
+    move |obs, _, s| {
+        calls.push((obs.decision, obs.frenet.s, *s));
+        Ok(true)
+    }
+}
+
+/// Where the rule acts, the evaluation starts the supervised run at the watched run's
+/// first takeover, the decisions before it replayed by the physics alone: the result must
+/// be the supervised run from the route start, bit for bit, and so must every decision it
+/// reports from there on (the takeovers' places come from those).
+#[test]
+fn a_supervised_run_resumed_at_its_first_takeover_is_the_run_from_the_start() {
+    let cfg = SimConfig::default();
+    let safety = SafetyConfig::default();
+    let mut prefixes = Vec::new();
+    for criterion in [Criterion::Supervisor, Criterion::Disagreement] {
+        let watch = Watch {
+            safety: &safety,
+            criterion,
+            classifier: None,
+        };
+        for name in ["short_curves", "short_sharp"] {
+            let t = fixture(name);
+            let mut r = renderer(&t);
+            let policies: [(&str, NewPolicy); 3] = [
+                ("left", || Box::new(Constant(0.15))),
+                ("drift left", || Box::new(Drifting(0.04))),
+                ("drift right", || Box::new(Drifting(-0.06))),
+            ];
+            for (what, policy) in policies {
+                let case = format!("{name} {criterion:?} {what}");
+                let (_, first) = drive_watched(&t, &cfg, 7, &mut r, &mut policy(), watch).unwrap();
+                let Some(first) = first else {
+                    continue;
+                };
+                let k = usize::try_from(first.decision()).unwrap();
+                let (mut all, mut resumed_calls) = (Calls::new(), Calls::new());
+                let full = drive_supervised(
+                    &t,
+                    &cfg,
+                    7,
+                    &mut r,
+                    &mut policy(),
+                    &safety,
+                    criterion,
+                    log(&mut all),
+                )
+                .unwrap();
+                let resumed = resume_supervised(
+                    &t,
+                    &cfg,
+                    &mut r,
+                    &mut policy(),
+                    watch,
+                    &first,
+                    log(&mut resumed_calls),
+                )
+                .unwrap();
+                assert_eq!(resumed.record, full.record, "{case}");
+                assert_eq!(resumed.takeovers, full.takeovers, "{case}");
+                assert_eq!(resumed.expert_decisions, full.expert_decisions, "{case}");
+                // The same decisions from the takeover on, and before it none taken over.
+                assert_eq!(resumed_calls, all[k..], "{case}");
+                assert!(
+                    all[..k]
+                        .iter()
+                        .all(|c| c.2.verdict.control == InControl::Policy),
+                    "{case}"
+                );
+                assert_eq!(
+                    resumed_calls[0].2.verdict.control,
+                    InControl::Expert,
+                    "{case}"
+                );
+                assert!(resumed_calls[0].2.verdict.takeover.is_some(), "{case}");
+                prefixes.push((case, k));
+            }
+        }
+    }
+    // Takeovers at once and late in the run: the replay is tested over a long prefix too.
+    assert!(prefixes.iter().any(|(_, k)| *k < 5), "{prefixes:?}");
+    assert!(prefixes.iter().any(|(_, k)| *k >= 25), "{prefixes:?}");
+}
+
+/// A replay whose commands the episode could not have taken (it ends before the last)
+/// is an error naming the track, never a state no run reached.
+#[test]
+fn a_replay_past_the_end_of_its_episode_is_an_error() {
+    let t = fixture("short_curves");
+    let cfg = SimConfig::default();
+    let alone = lanekeep_sim::run_episode(&t, &cfg, &mut Constant(0.15), 3).unwrap();
+    let decisions = alone.trajectory.len();
+    let commands = vec![0.15; decisions + 3];
+    let err = lanekeep_imitation::replay(&t, &cfg, 3, &commands)
+        .err()
+        .expect("the episode ends before the last command")
+        .to_string();
+    assert!(
+        err.contains("short_curves.toml") && err.contains("opposite_lane"),
+        "{err}"
+    );
+    // The commands it did take replay fine, to the same place.
+    let n = decisions.saturating_sub(5);
+    let sim = lanekeep_imitation::replay(&t, &cfg, 3, &commands[..n]).unwrap();
+    assert_eq!(sim.end(), None);
+    assert_eq!(sim.into_record().trajectory[..], alone.trajectory[..=n]);
 }

@@ -3,8 +3,8 @@
 use std::path::Path;
 
 use lanekeep_policy::PilotNet;
-use lanekeep_render::Renderer;
-use lanekeep_sim::{RunRecord, SimConfig};
+use lanekeep_render::{Image, Renderer};
+use lanekeep_sim::{Observation, RunRecord, SimConfig};
 use lanekeep_track::Track;
 
 pub use crate::renderers::{adapter_name, with_renderer};
@@ -14,7 +14,9 @@ use super::results::RunResult;
 use crate::camera_loop::drive_with_camera;
 use crate::error::{ImitationError, Result};
 use crate::round::run_round_then;
-use crate::supervise::{PolicyDriver, Watch, drive_supervised_from, drive_watched};
+use crate::supervise::{
+    PolicyDriver, Supervised, Watch, drive_supervised_from, drive_watched, resume_supervised,
+};
 
 /// A loaded track and its name in results.
 pub struct NamedTrack {
@@ -50,14 +52,17 @@ pub struct Evaluated {
 /// give the same results, bit for bit.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum SupervisedRuns {
-    /// Only those the rule would interrupt: each unsupervised run is driven with the rule
-    /// watching ([`drive_watched`]), and where it would never have taken over, the
-    /// supervised run of the same seed is that run, with no takeovers. A model that
-    /// finishes cleanly is evaluated in half the drives.
+    /// Only those the rule would interrupt, and only from the first takeover: each
+    /// unsupervised run is driven with the rule watching ([`drive_watched`]). Where it
+    /// would never have taken over, the supervised run of the same seed is that run, with
+    /// no takeovers; where it would, the supervised run starts at that takeover
+    /// ([`resume_supervised`]: the decisions before it are the unsupervised run's,
+    /// replayed by the physics alone). A model that finishes cleanly is evaluated in half
+    /// the drives.
     #[default]
     WhereTheRuleActs,
-    /// Every one, after the unsupervised run: the evaluation as it was, kept to test and
-    /// measure the default against.
+    /// Every one, from the route start, after the unsupervised run: the evaluation as it
+    /// was, kept to test and measure the default against.
     Every,
 }
 
@@ -103,7 +108,8 @@ pub fn evaluate_with(
         classifier: None,
     };
     let takeovers = cfg.evaluation.takeovers;
-    // Each run alone, and whether its supervised run must be driven too.
+    // Each run alone, and whether (and where: its first takeover) its supervised run must
+    // be driven too.
     let outcomes: Vec<(RunRecord, Option<Takeovers>)> = run_round_then(
         &names,
         cfg.evaluation.runs,
@@ -114,41 +120,60 @@ pub fn evaluate_with(
             let renderer = renderer.expect("the camera is on");
             let alone = |renderer| drive_policy(job.track, &cfg.sim, job.seed, renderer, net);
             match (takeovers, supervised) {
-                (false, _) => Ok((alone(renderer)?, false)),
-                (true, SupervisedRuns::Every) => Ok((alone(renderer)?, true)),
-                (true, SupervisedRuns::WhereTheRuleActs) => drive_watched(
+                (false, _) => Ok(((alone(renderer)?, None), false)),
+                (true, SupervisedRuns::Every) => Ok(((alone(renderer)?, None), true)),
+                (true, SupervisedRuns::WhereTheRuleActs) => {
+                    let (record, first) = drive_watched(
+                        job.track,
+                        &cfg.sim,
+                        job.seed,
+                        renderer,
+                        &mut PolicyDriver::new(net),
+                        watch,
+                    )?;
+                    let again = first.is_some();
+                    Ok(((record, first), again))
+                }
+            }
+        },
+        |job, renderer, (_, first)| {
+            let renderer = renderer.expect("the camera is on");
+            let mut at = Vec::new();
+            let on_decision = |obs: &Observation<'_>, _: &Image, s: &Supervised| {
+                if s.verdict.takeover.is_some() {
+                    at.push(obs.frenet.s);
+                }
+                Ok(true)
+            };
+            let policy = &mut PolicyDriver::new(net);
+            let run = match first {
+                // A PilotNet's command depends on the frame alone, as resuming needs.
+                Some(first) => resume_supervised(
+                    job.track,
+                    &cfg.sim,
+                    renderer,
+                    policy,
+                    watch,
+                    first,
+                    on_decision,
+                )?,
+                None => drive_supervised_from(
                     job.track,
                     &cfg.sim,
                     job.seed,
+                    0.0,
                     renderer,
-                    &mut PolicyDriver::new(net),
+                    policy,
                     watch,
-                ),
-            }
-        },
-        |job, renderer, _| {
-            let mut at = Vec::new();
-            let run = drive_supervised_from(
-                job.track,
-                &cfg.sim,
-                job.seed,
-                0.0,
-                renderer.expect("the camera is on"),
-                &mut PolicyDriver::new(net),
-                watch,
-                |obs, _, s| {
-                    if s.verdict.takeover.is_some() {
-                        at.push(obs.frenet.s);
-                    }
-                    Ok(true)
-                },
-            )?;
+                    on_decision,
+                )?,
+            };
             Ok((run.takeovers, at))
         },
     )?
     .into_iter()
     // With takeovers counted, no second drive means the rule never acted: none.
-    .map(|(record, k)| (record, takeovers.then(|| k.unwrap_or_default())))
+    .map(|((record, _), k)| (record, takeovers.then(|| k.unwrap_or_default())))
     .collect();
     let jobs = (0..tracks.len()).flat_map(|t| (1..=cfg.evaluation.runs).map(move |r| (t, r)));
     Ok(jobs
