@@ -269,12 +269,9 @@ fn a_model_that_outputs_nan_fails_the_run_instead_of_steering_straight() {
     assert!(err.contains("decision 0") && err.contains("NaN"), "{err}");
 }
 
-/// The evaluation skips a supervised run where the watched unsupervised run says the rule
-/// never acted: that run must then be the supervised run, bit for bit, with no takeovers.
-/// And where the rule acts, the watched run must say so (the supervised run is driven).
-#[test]
-fn a_watched_run_is_the_supervised_run_wherever_the_rule_never_takes_over() {
-    let cfg = SimConfig::default();
+/// Calls `case` for each criterion the evaluation watches with (under the default limits)
+/// and each curved fixture, with the track and its renderer.
+fn each_watch_and_track(mut case: impl FnMut(&str, Criterion, Watch<'_>, &Track, &mut Renderer)) {
     let safety = SafetyConfig::default();
     for criterion in [Criterion::Supervisor, Criterion::Disagreement] {
         let watch = Watch {
@@ -285,34 +282,43 @@ fn a_watched_run_is_the_supervised_run_wherever_the_rule_never_takes_over() {
         for name in ["short_curves", "short_sharp"] {
             let t = fixture(name);
             let mut r = renderer(&t);
-            // The expert at the wheel: the rule never acts.
-            let supervised = |driver: &mut dyn Driver, r: &mut Renderer| {
-                drive_supervised(&t, &cfg, 4, r, driver, &safety, criterion, |_, _, _| {
-                    Ok(true)
-                })
-                .unwrap()
-            };
-            let (watched, first) =
-                drive_watched(&t, &cfg, 4, &mut r, &mut PurePursuit::default(), watch).unwrap();
-            let full = supervised(&mut PurePursuit::default(), &mut r);
-            assert!(first.is_none(), "{name} {criterion:?}");
-            assert_eq!(full.takeovers, 0, "{name} {criterion:?}");
-            assert!(watched.finished, "{name}: {:?}", watched.end);
-            assert_eq!(watched, full.record, "{name} {criterion:?}");
-            // A policy that always steers left: the rule acts, and the runs part.
-            let (alone, first) =
-                drive_watched(&t, &cfg, 4, &mut r, &mut Constant(0.15), watch).unwrap();
-            let full = supervised(&mut Constant(0.15), &mut r);
-            assert!(first.is_some(), "{name} {criterion:?}");
-            assert!(full.takeovers > 0);
-            assert_ne!(alone, full.record);
-            // Watching never steers: the watched run is the policy's run alone.
-            let plain =
-                lanekeep_imitation::drive_with_camera(&t, &cfg, 4, &mut r, |_, _| Ok(Some(0.15)))
-                    .unwrap();
-            assert_eq!(alone, plain, "{name} {criterion:?}");
+            case(name, criterion, watch, &t, &mut r);
         }
     }
+}
+
+/// The evaluation skips a supervised run where the watched unsupervised run says the rule
+/// never acted: that run must then be the supervised run, bit for bit, with no takeovers.
+/// And where the rule acts, the watched run must say so (the supervised run is driven).
+#[test]
+fn a_watched_run_is_the_supervised_run_wherever_the_rule_never_takes_over() {
+    let cfg = SimConfig::default();
+    each_watch_and_track(|name, criterion, watch, t, r| {
+        // The expert at the wheel: the rule never acts.
+        let supervised = |driver: &mut dyn Driver, r: &mut Renderer| {
+            drive_supervised(t, &cfg, 4, r, driver, watch.safety, criterion, |_, _, _| {
+                Ok(true)
+            })
+            .unwrap()
+        };
+        let (watched, first) =
+            drive_watched(t, &cfg, 4, r, &mut PurePursuit::default(), watch).unwrap();
+        let full = supervised(&mut PurePursuit::default(), r);
+        assert!(first.is_none(), "{name} {criterion:?}");
+        assert_eq!(full.takeovers, 0, "{name} {criterion:?}");
+        assert!(watched.finished, "{name}: {:?}", watched.end);
+        assert_eq!(watched, full.record, "{name} {criterion:?}");
+        // A policy that always steers left: the rule acts, and the runs part.
+        let (alone, first) = drive_watched(t, &cfg, 4, r, &mut Constant(0.15), watch).unwrap();
+        let full = supervised(&mut Constant(0.15), r);
+        assert!(first.is_some(), "{name} {criterion:?}");
+        assert!(full.takeovers > 0);
+        assert_ne!(alone, full.record);
+        // Watching never steers: the watched run is the policy's run alone.
+        let plain =
+            lanekeep_imitation::drive_with_camera(t, &cfg, 4, r, |_, _| Ok(Some(0.15))).unwrap();
+        assert_eq!(alone, plain, "{name} {criterion:?}");
+    });
 }
 
 /// A lane keeper that steers from where the car is alone (no state between calls, as
@@ -353,72 +359,62 @@ fn log(
 #[test]
 fn a_supervised_run_resumed_at_its_first_takeover_is_the_run_from_the_start() {
     let cfg = SimConfig::default();
-    let safety = SafetyConfig::default();
     let mut prefixes = Vec::new();
-    for criterion in [Criterion::Supervisor, Criterion::Disagreement] {
-        let watch = Watch {
-            safety: &safety,
-            criterion,
-            classifier: None,
-        };
-        for name in ["short_curves", "short_sharp"] {
-            let t = fixture(name);
-            let mut r = renderer(&t);
-            let policies: [(&str, NewPolicy); 3] = [
-                ("left", || Box::new(Constant(0.15))),
-                ("drift left", || Box::new(Drifting(0.04))),
-                ("drift right", || Box::new(Drifting(-0.06))),
-            ];
-            for (what, policy) in policies {
-                let case = format!("{name} {criterion:?} {what}");
-                let (_, first) = drive_watched(&t, &cfg, 7, &mut r, &mut policy(), watch).unwrap();
-                let Some(first) = first else {
-                    continue;
-                };
-                let k = usize::try_from(first.decision()).unwrap();
-                let (mut all, mut resumed_calls) = (Calls::new(), Calls::new());
-                let full = drive_supervised(
-                    &t,
-                    &cfg,
-                    7,
-                    &mut r,
-                    &mut policy(),
-                    &safety,
-                    criterion,
-                    log(&mut all),
-                )
-                .unwrap();
-                let resumed = resume_supervised(
-                    &t,
-                    &cfg,
-                    &mut r,
-                    &mut policy(),
-                    watch,
-                    &first,
-                    log(&mut resumed_calls),
-                )
-                .unwrap();
-                assert_eq!(resumed.record, full.record, "{case}");
-                assert_eq!(resumed.takeovers, full.takeovers, "{case}");
-                assert_eq!(resumed.expert_decisions, full.expert_decisions, "{case}");
-                // The same decisions from the takeover on, and before it none taken over.
-                assert_eq!(resumed_calls, all[k..], "{case}");
-                assert!(
-                    all[..k]
-                        .iter()
-                        .all(|c| c.2.verdict.control == InControl::Policy),
-                    "{case}"
-                );
-                assert_eq!(
-                    resumed_calls[0].2.verdict.control,
-                    InControl::Expert,
-                    "{case}"
-                );
-                assert!(resumed_calls[0].2.verdict.takeover.is_some(), "{case}");
-                prefixes.push((case, k));
-            }
+    each_watch_and_track(|name, criterion, watch, t, r| {
+        let policies: [(&str, NewPolicy); 3] = [
+            ("left", || Box::new(Constant(0.15))),
+            ("drift left", || Box::new(Drifting(0.04))),
+            ("drift right", || Box::new(Drifting(-0.06))),
+        ];
+        for (what, policy) in policies {
+            let case = format!("{name} {criterion:?} {what}");
+            let (_, first) = drive_watched(t, &cfg, 7, r, &mut policy(), watch).unwrap();
+            let Some(first) = first else {
+                continue;
+            };
+            let k = usize::try_from(first.decision()).unwrap();
+            let (mut all, mut resumed_calls) = (Calls::new(), Calls::new());
+            let full = drive_supervised(
+                t,
+                &cfg,
+                7,
+                r,
+                &mut policy(),
+                watch.safety,
+                criterion,
+                log(&mut all),
+            )
+            .unwrap();
+            let resumed = resume_supervised(
+                t,
+                &cfg,
+                r,
+                &mut policy(),
+                watch,
+                &first,
+                log(&mut resumed_calls),
+            )
+            .unwrap();
+            assert_eq!(resumed.record, full.record, "{case}");
+            assert_eq!(resumed.takeovers, full.takeovers, "{case}");
+            assert_eq!(resumed.expert_decisions, full.expert_decisions, "{case}");
+            // The same decisions from the takeover on, and before it none taken over.
+            assert_eq!(resumed_calls, all[k..], "{case}");
+            assert!(
+                all[..k]
+                    .iter()
+                    .all(|c| c.2.verdict.control == InControl::Policy),
+                "{case}"
+            );
+            assert_eq!(
+                resumed_calls[0].2.verdict.control,
+                InControl::Expert,
+                "{case}"
+            );
+            assert!(resumed_calls[0].2.verdict.takeover.is_some(), "{case}");
+            prefixes.push((case, k));
         }
-    }
+    });
     // Takeovers at once and late in the run: the replay is tested over a long prefix too.
     assert!(prefixes.iter().any(|(_, k)| *k < 5), "{prefixes:?}");
     assert!(prefixes.iter().any(|(_, k)| *k >= 25), "{prefixes:?}");
