@@ -167,8 +167,13 @@ struct Uploaded {
     scene: Scene,
 }
 
-fn upload_scene(device: &wgpu::Device, track: &Track, cfg: &SceneConfig) -> Uploaded {
-    let mut scene = build_scene(track, cfg);
+fn upload_scene(
+    device: &wgpu::Device,
+    track: &Track,
+    cfg: &SceneConfig,
+    camera: &CameraConfig,
+) -> Uploaded {
+    let mut scene = build_scene(track, cfg, camera.far_m);
     let mesh = std::mem::take(&mut scene.mesh);
     let vertices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
         label: Some("vertices"),
@@ -361,7 +366,7 @@ impl Renderer {
         });
         let pipelines = make_pipelines(&device, &layout, &shader, Shading::Uniform);
 
-        let up = upload_scene(&device, track, scene);
+        let up = upload_scene(&device, track, scene, camera);
         let (uniforms, bind_group) = Self::make_uniforms(&device, &bind_layout, 1);
         Ok(Self {
             device,
@@ -394,7 +399,7 @@ impl Renderer {
     /// Replaces the scene with `track`'s, keeping the device, pipelines and render
     /// targets (much cheaper than a new renderer when one worker drives several tracks).
     pub fn load_track(&mut self, track: &Track) {
-        let up = upload_scene(&self.device, track, &self.scene);
+        let up = upload_scene(&self.device, track, &self.scene, &self.camera);
         self.vertices = up.vertices;
         self.indices = up.indices;
         self.indices_reversed = up.indices_reversed;

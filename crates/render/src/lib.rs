@@ -20,6 +20,7 @@ pub mod frustum;
 mod gpu;
 pub mod order;
 pub mod preprocess;
+pub mod run_out;
 pub mod scene;
 
 pub use camera::{CameraConfig, CameraPose, Mat4, project_to_pixel};
@@ -27,4 +28,5 @@ pub use error::{RenderError, Result};
 pub use frustum::Frustum;
 pub use gpu::{Backend, Drawing, Renderer, Shading};
 pub use preprocess::{Image, box_downsample, crop_below_horizon, preprocess, resize};
+pub use run_out::run_out_length;
 pub use scene::{Chunk, GROUP_TRIANGLES, Group, PAINT_HEIGHT_M, Scene, SceneConfig, build_scene};

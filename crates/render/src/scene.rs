@@ -4,6 +4,7 @@ use lanekeep_track::Track;
 use serde::{Deserialize, Serialize};
 
 use crate::frustum::Frustum;
+use crate::run_out::{run_out_length, run_out_points};
 
 /// One vertex: position, normal, colour, material (see `shaders/scene.wgsl`).
 #[repr(C)]
@@ -362,10 +363,21 @@ impl Scene {
     }
 }
 
-/// Builds the scene of `track`.
-pub fn build_scene(track: &Track, cfg: &SceneConfig) -> Scene {
+/// A roadside object: (s, x, y, tree, height, radius).
+type Object = (f64, f64, f64, bool, f64, f64);
+
+/// Builds the scene of `track`, seen by a camera whose far plane is `far_m` away: the road
+/// goes on past the target for that far where it can ([`run_out_length`]), so that no view
+/// from the route sees it end.
+pub fn build_scene(track: &Track, cfg: &SceneConfig, far_m: f64) -> Scene {
     let mut sc = Scene::default();
-    let (x0, y0, x1, y1) = track.bounds();
+    let run_out = run_out_length(track, far_m);
+    let scene_end = track.length() + run_out;
+    let beyond = run_out_points(track, run_out);
+    let (mut x0, mut y0, mut x1, mut y1) = track.bounds();
+    for &(x, y) in &beyond {
+        (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
+    }
     let pad = 1500.0;
     let g = |x: f64, y: f64| [x as f32, y as f32, 0.0];
     sc.mesh.quad(
@@ -387,44 +399,67 @@ pub fn build_scene(track: &Track, cfg: &SceneConfig) -> Scene {
     let mk = track.markings();
     let e = track.edge_line_offset();
     let lw = 0.5 * mk.line_width_m;
+    // Keeps a tree of crown radius `r` at (x, y) off the road: the route's (tight bends
+    // bring other stretches near) and the run-out's.
+    let clear = |x: f64, y: f64, r: f64| {
+        let keep = half + r + 2.0;
+        track
+            .samples()
+            .iter()
+            .all(|p| (p.point.x - x).hypot(p.point.y - y) > keep)
+            && beyond.iter().all(|&(bx, by)| (bx - x).hypot(by - y) > keep)
+    };
+    // Objects are placed for the whole route first (so chunking does not change them),
+    // then for the run-out from a stream of their own (so the route's stay where they were).
+    let mut objects: Vec<Object> = Vec::new();
+    let trees = |rng: &mut Mix, side: f64, from: f64, to: f64, objects: &mut Vec<Object>| {
+        if cfg.tree_spacing_m <= 0.0 {
+            return;
+        }
+        let mut s = from + cfg.tree_spacing_m * rng.next();
+        while s < to {
+            let lat = side * (half + 5.0 + 12.0 * rng.next());
+            let (x, y) = track.offset_point(s, lat);
+            let h = 4.0 + 3.0 * rng.next();
+            let r = 1.2 + 1.0 * rng.next();
+            if clear(x, y, r) {
+                objects.push((s, x, y, true, h, r));
+            }
+            s += cfg.tree_spacing_m * (0.5 + rng.next());
+        }
+    };
     let mut rng = Mix(cfg.seed ^ 0x6C61_6E65_6B65_6570);
-    // Objects are placed for the whole route first (so chunking does not change them).
-    let mut objects: Vec<(f64, f64, f64, bool, f64, f64)> = Vec::new(); // (s, x, y, tree, h, r)
     for side in [1.0, -1.0] {
         if cfg.post_spacing_m > 0.0 {
             let mut s = 0.5 * cfg.post_spacing_m;
-            while s < track.length() {
+            while s < scene_end {
                 let (x, y) = track.offset_point(s, side * (half + 1.2));
                 objects.push((s, x, y, false, 1.0, 0.06));
                 s += cfg.post_spacing_m;
             }
         }
-        if cfg.tree_spacing_m > 0.0 {
-            let mut s = cfg.tree_spacing_m * rng.next();
-            while s < track.length() {
-                let lat = side * (half + 5.0 + 12.0 * rng.next());
-                let (x, y) = track.offset_point(s, lat);
-                let h = 4.0 + 3.0 * rng.next();
-                let r = 1.2 + 1.0 * rng.next();
-                // Keep trees off any other stretch of road (tight bends).
-                let clear = track
-                    .samples()
-                    .iter()
-                    .all(|p| (p.point.x - x).hypot(p.point.y - y) > half + r + 2.0);
-                if clear {
-                    objects.push((s, x, y, true, h, r));
-                }
-                s += cfg.tree_spacing_m * (0.5 + rng.next());
-            }
-        }
+        trees(&mut rng, side, 0.0, track.length(), &mut objects);
+    }
+    let mut rng = Mix(cfg.seed ^ 0x7275_6E2D_6F75_7421);
+    for side in [1.0, -1.0] {
+        trees(&mut rng, side, track.length(), scene_end, &mut objects);
     }
 
-    let n_chunks = (track.length() / CHUNK_M).ceil().max(1.0) as usize;
-    for k in 0..n_chunks {
-        let (a, b) = (
-            k as f64 * CHUNK_M,
-            ((k + 1) as f64 * CHUNK_M).min(track.length()),
-        );
+    // Chunks of the route, then of the run-out, each at most CHUNK_M long.
+    let mut bounds = Vec::new();
+    for (from, to) in [(0.0, track.length()), (track.length(), scene_end)] {
+        let n = ((to - from) / CHUNK_M).ceil() as usize;
+        bounds.extend((0..n).map(|k| {
+            (
+                from + k as f64 * CHUNK_M,
+                (from + (k + 1) as f64 * CHUNK_M).min(to),
+            )
+        }));
+    }
+    if bounds.is_empty() {
+        bounds.push((0.0, track.length()));
+    }
+    for (a, b) in bounds {
         let first = sc.mesh.indices.len();
         let mut ss: Vec<f64> = vec![a];
         ss.extend(stations.iter().copied().filter(|&s| s > a && s < b));
@@ -436,7 +471,7 @@ pub fn build_scene(track: &Track, cfg: &SceneConfig) -> Scene {
         let period = mk.dash_m + mk.gap_m;
         let mut s = (a / period).ceil() * period;
         while s < b {
-            let end = (s + mk.dash_m).min(track.length());
+            let end = (s + mk.dash_m).min(scene_end);
             m.strip(track, &[s, 0.5 * (s + end), end], [-lw, lw], LINE);
             s += period;
         }

@@ -6,9 +6,9 @@ use std::path::{Path, PathBuf};
 
 use lanekeep_render::{
     Backend, CameraConfig, CameraPose, Drawing, Image, PAINT_HEIGHT_M, Renderer, SceneConfig,
-    Shading, preprocess, project_to_pixel,
+    Shading, preprocess, project_to_pixel, run_out_length,
 };
-use lanekeep_track::Track;
+use lanekeep_track::{Limits, Track};
 
 fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -200,6 +200,76 @@ fn loading_another_track_equals_a_fresh_renderer() {
         reused.render_input(&pose).unwrap(),
         renderer(&b).render_input(&pose).unwrap()
     );
+}
+
+/// A straight route of `m` metres.
+fn straight(m: f64) -> Track {
+    let text = format!("name = \"straight\"\n[[element]]\ntype = \"straight\"\nlength_m = {m}\n");
+    Track::from_toml_str(&text, Path::new("straight.toml"), &Limits::default()).unwrap()
+}
+
+#[test]
+fn the_road_goes_on_past_the_target() {
+    // Near the target of a 100 m straight the camera sees what it sees at the same place on
+    // a 600 m one: road, lines and posts to the far plane, not asphalt ending at grass
+    // (trained policies steered away from that end and drew takeovers in its last metres).
+    // Without trees, whose run-out stream differs, the two scenes differ only in where
+    // their chunks are cut, so the images agree to a few pixels at chunk seams.
+    let scene = SceneConfig {
+        tree_spacing_m: 0.0,
+        ..SceneConfig::default()
+    };
+    let cam = CameraConfig::default();
+    let (short, long) = (straight(100.0), straight(600.0));
+    let mut near_end = Renderer::new(&short, &cam, &scene, Backend::Auto).unwrap();
+    let mut far_from_end = Renderer::new(&long, &cam, &scene, Backend::Auto).unwrap();
+    for s in [60.0, 89.0, 99.5] {
+        let pose = pose_at(&short, &cam, s, 0.0);
+        assert_eq!(pose, pose_at(&long, &cam, s, 0.0));
+        let (a, b) = (
+            near_end.render_frame(&pose).unwrap(),
+            far_from_end.render_frame(&pose).unwrap(),
+        );
+        let mad = a.mean_abs_diff(&b).unwrap();
+        let (a, b) = (
+            near_end.render_input(&pose).unwrap(),
+            far_from_end.render_input(&pose).unwrap(),
+        );
+        let mad_input = a.mean_abs_diff(&b).unwrap();
+        eprintln!("s = {s}: frame {mad:.4}/255, input {mad_input:.4}/255");
+        assert!(
+            mad < 0.05 && mad_input < 0.05,
+            "at s = {s} m, 100 m route against 600 m: frame {mad:.3}/255, input {mad_input:.3}/255"
+        );
+    }
+}
+
+#[test]
+fn the_shipped_tracks_run_out_as_far_as_the_camera_sees() {
+    let far = CameraConfig::default().far_m;
+    for name in [
+        "train1",
+        "train2",
+        "test",
+        "extrapolation/train1",
+        "extrapolation/train2",
+        "extrapolation/test",
+    ] {
+        let t = Track::load(repo().join(format!("tracks/{name}.toml"))).unwrap();
+        assert_eq!(run_out_length(&t, far), far, "tracks/{name}.toml");
+    }
+    for name in [
+        "short_curves",
+        "short_left",
+        "short_sharp",
+        "short_straight",
+    ] {
+        assert_eq!(
+            run_out_length(&fixture(name), far),
+            far,
+            "tests/fixtures/{name}.toml"
+        );
+    }
 }
 
 #[test]
