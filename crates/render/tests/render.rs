@@ -273,6 +273,48 @@ fn the_shipped_tracks_run_out_as_far_as_the_camera_sees() {
 }
 
 #[test]
+fn the_run_out_leaves_the_routes_own_scene_as_it_was() {
+    // The ground and the route's own chunks hold the same triangles with or without the
+    // run-out: no tree moved or dropped, no marking changed, and the ground's corners stay
+    // (a ground grown to hold the run-out moved the grass's pixels along the whole route
+    // by their last bit). So a view that does not reach past the target draws what it
+    // drew before the run-out existed.
+    use lanekeep_render::build_scene;
+    let far = CameraConfig::default().far_m;
+    for name in [
+        "train1",
+        "train2",
+        "test",
+        "extrapolation/train1",
+        "extrapolation/train2",
+        "extrapolation/test",
+    ] {
+        let t = Track::load(repo().join(format!("tracks/{name}.toml"))).unwrap();
+        let cfg = SceneConfig::default();
+        // A run-out of 0 builds the scene as it was before the run-out existed.
+        let (without, with) = (build_scene(&t, &cfg, 0.0), build_scene(&t, &cfg, far));
+        let route = without.chunks.len();
+        assert!(
+            with.chunks.len() > route,
+            "tracks/{name}.toml: no run-out chunks"
+        );
+        let triangles = |sc: &lanekeep_render::Scene, i: usize| -> Vec<[f32; 3]> {
+            let c = &sc.chunks[i];
+            sc.mesh.indices[c.first_index as usize..][..c.index_count as usize]
+                .iter()
+                .map(|&k| sc.mesh.vertices[k as usize].position)
+                .collect()
+        };
+        for i in 0..route {
+            assert!(
+                triangles(&without, i) == triangles(&with, i),
+                "tracks/{name}.toml: route chunk {i} changed (0 is the ground)"
+            );
+        }
+    }
+}
+
+#[test]
 fn auto_never_mixes_vulkan_and_gl() {
     // With both backends open in one process, Mesa's software drivers corrupted the heap
     // in about 1 run in 50. Auto takes Vulkan whenever Vulkan has an adapter, GL only
