@@ -202,6 +202,16 @@ fn loading_another_track_equals_a_fresh_renderer() {
     );
 }
 
+/// The tracks the repository ships, under `tracks/`.
+const SHIPPED_TRACKS: [&str; 6] = [
+    "train1",
+    "train2",
+    "test",
+    "extrapolation/train1",
+    "extrapolation/train2",
+    "extrapolation/test",
+];
+
 /// A straight route of `m` metres.
 fn straight(m: f64) -> Track {
     let text = format!("name = \"straight\"\n[[element]]\ntype = \"straight\"\nlength_m = {m}\n");
@@ -247,14 +257,7 @@ fn the_road_goes_on_past_the_target() {
 #[test]
 fn the_shipped_tracks_run_out_as_far_as_the_camera_sees() {
     let far = CameraConfig::default().far_m;
-    for name in [
-        "train1",
-        "train2",
-        "test",
-        "extrapolation/train1",
-        "extrapolation/train2",
-        "extrapolation/test",
-    ] {
+    for name in SHIPPED_TRACKS {
         let t = Track::load(repo().join(format!("tracks/{name}.toml"))).unwrap();
         assert_eq!(run_out_length(&t, far), far, "tracks/{name}.toml");
     }
@@ -281,14 +284,7 @@ fn the_run_out_leaves_the_routes_own_scene_as_it_was() {
     // drew before the run-out existed.
     use lanekeep_render::build_scene;
     let far = CameraConfig::default().far_m;
-    for name in [
-        "train1",
-        "train2",
-        "test",
-        "extrapolation/train1",
-        "extrapolation/train2",
-        "extrapolation/test",
-    ] {
+    for name in SHIPPED_TRACKS {
         let t = Track::load(repo().join(format!("tracks/{name}.toml"))).unwrap();
         let cfg = SceneConfig::default();
         // A run-out of 0 builds the scene as it was before the run-out existed.
