@@ -375,8 +375,8 @@ pub fn build_scene(track: &Track, cfg: &SceneConfig, far_m: f64) -> Scene {
     let scene_end = track.length() + run_out;
     let beyond = run_out_points(track, run_out);
     // The ground: the route's bounds, padded by 1,500 m or, for a longer run-out, enough
-    // to hold it. Its corners stay where they were whenever the pad holds the run-out (a
-    // far plane under ~1.4 km), so are the grass's pixels along the route.
+    // to hold it. Whenever the pad holds the run-out (a far plane under ~1.4 km) its
+    // corners stay where they were, and with them the grass's pixels along the route.
     let (x0, y0, x1, y1) = track.bounds();
     let pad = (run_out + 100.0).max(1500.0);
     let g = |x: f64, y: f64| [x as f32, y as f32, 0.0];
