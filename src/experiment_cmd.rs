@@ -86,7 +86,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     }
     let (cfg, dir, mode) = if let Some(dir) = &args.resume {
         let path = lanekeep_imitation::experiment::ExperimentDir(dir).config();
-        let cfg = ExperimentConfig::load(&path)
+        let cfg = ExperimentConfig::load_saved(&path)
             .with_context(|| format!("cannot resume {}", dir.display()))?;
         (cfg, dir.clone(), Mode::Resume)
     } else {

@@ -95,6 +95,54 @@ fn a_stopping_rule_that_cannot_be_turned_off_is_refused_when_turned_off() {
     assert!(load(&without).unwrap().stop_when_all_finished);
 }
 
+/// `[train] seed = N` was read and then ignored: every training draws its seed from the
+/// experiment's `seed` and its own name, so two configs that differed only there ran the
+/// same experiment, and a sweep over it trained the same cells again and again. It is
+/// refused at load, naming the file and the field and saying where the seed comes from;
+/// the config saved beside the results no longer writes one, and loads back as it was.
+#[test]
+fn a_training_seed_which_the_experiment_derives_is_refused_not_ignored() {
+    let e = load(&with("train", "seed", "7")).unwrap_err();
+    assert!(
+        e.contains("mem/exp.toml")
+            && e.contains("train.seed")
+            && e.contains("derives from the experiment's `seed`"),
+        "{e}"
+    );
+    let cfg = load(&tiny_text()).unwrap();
+    let saved = cfg.to_toml();
+    let table: toml::Table = saved.parse().unwrap();
+    let train = table["train"].as_table().unwrap();
+    assert!(
+        train.contains_key("epochs") && !train.contains_key("seed"),
+        "{saved}"
+    );
+    assert_eq!(load(&saved).unwrap(), cfg);
+}
+
+/// The config an experiment folder saved: lanekeep wrote a `[train] seed` into every one
+/// before the field was refused, so a folder from then (a finished sweep's cells, an
+/// experiment to resume) still loads, without it, as the same config; a user's config
+/// with the same text is refused.
+#[test]
+fn a_saved_config_from_an_earlier_lanekeep_still_loads_without_its_training_seed() {
+    let dir = std::env::temp_dir().join(format!("lanekeep-cfg-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (old, new) = (dir.join("old.toml"), dir.join("new.toml"));
+    std::fs::write(&old, with("train", "seed", "20180423")).unwrap();
+    std::fs::write(&new, tiny_text()).unwrap();
+    let saved = ExperimentConfig::load_saved(&old).unwrap();
+    assert_eq!(saved, ExperimentConfig::load_saved(&new).unwrap());
+    assert_eq!(saved, ExperimentConfig::load(&new).unwrap());
+    let e = ExperimentConfig::load(&old).unwrap_err().to_string();
+    assert!(e.contains("old.toml") && e.contains("train.seed"), "{e}");
+    // Anything else wrong in a saved config is refused as in a user's.
+    std::fs::write(&old, with("train", "epochs", "0")).unwrap();
+    let e = ExperimentConfig::load_saved(&old).unwrap_err().to_string();
+    assert!(e.contains("old.toml") && e.contains("epochs"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 proptest::proptest! {
     #![proptest_config(proptest::prelude::ProptestConfig::with_cases(128))]
 

@@ -29,7 +29,10 @@ pub struct TrainConfig {
     pub keep_prob: f64,
     /// Fraction of the examples held out for validation (never trained on).
     pub validation_fraction: f64,
-    /// Seed of the split, the shuffling and the dropout masks.
+    /// Seed of the split, the shuffling and the dropout masks. Set by the caller, never
+    /// read from or written to a config file: an experiment derives one per training
+    /// from its own seed, so a `[train] seed` there could only be ignored (it is refused).
+    #[serde(skip)]
     pub seed: u64,
 }
 

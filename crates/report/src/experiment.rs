@@ -210,7 +210,7 @@ pub struct Written {
 /// the evaluation trajectories). Maps are skipped when the tracks cannot be found.
 pub fn write_report(dir: &Path) -> Result<Written> {
     let r = load_results(dir)?;
-    let cfg = ExperimentConfig::load(&ExperimentDir(dir).config()).ok();
+    let cfg = ExperimentConfig::load_saved(&ExperimentDir(dir).config()).ok();
     let out = ExperimentDir(dir).report();
     std::fs::create_dir_all(&out).map_err(io(&out))?;
     let mut w = Written::default();

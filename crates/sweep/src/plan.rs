@@ -364,7 +364,7 @@ impl Plan {
     /// The resolved config of cell `id` (its config.toml).
     pub fn cell_config(&self, dir: &Path, id: usize) -> Result<ExperimentConfig> {
         let cdir = self.cell_dir(dir, id);
-        Ok(ExperimentConfig::load(
+        Ok(ExperimentConfig::load_saved(
             &lanekeep_imitation::experiment::ExperimentDir(&cdir).config(),
         )?)
     }

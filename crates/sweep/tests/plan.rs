@@ -281,6 +281,18 @@ fn bad_sweep_files_are_refused_naming_the_file_and_the_field() {
         "seeds",
     );
     refused(
+        "trainseedaxis",
+        &format!("{ok}[grid]\ntrain.seed = [1, 2]\n"),
+        "train.seed",
+        "derives from the experiment's `seed`",
+    );
+    refused(
+        "trainseedset",
+        &format!("{ok}[set]\ntrain.seed = 3\n"),
+        "train.seed",
+        "derives from the experiment's `seed`",
+    );
+    refused(
         "both",
         &format!("{ok}[grid]\newc.lambda = [1]\n[[variants]]\newc.lambda = 2\n"),
         "variants",

@@ -18,7 +18,8 @@
 //!               tau rule) | "classifier" (SafeDAgger's learned safety policy)
 //! [evaluation]  runs = 3 per track, takeovers = true (a supervised run per run),
 //!               extra_tracks = [] (evaluated only: own columns, no stopping rule)
-//! [train]       the policy's TrainConfig (epochs 28, batch 50, lr 1e-4, l2 1e-4, ...)
+//! [train]       the policy's TrainConfig (epochs 28, batch 50, lr 1e-4, l2 1e-4, ...); no
+//!               seed: each training's derives from `seed` (a `train.seed` is refused)
 //! [aggregate]   epochs = 75 for SafeDAGGER and DAgger (they retrain on all data)
 //! [ewc]         lambda 5000, fisher_samples 80, fisher "empirical" | "output", online_gamma 0.9
 //! [rehearsal]   capacity 23
@@ -448,6 +449,11 @@ impl ExperimentConfig {
     /// Parses `text` (from `path`, which names errors), resolves the track paths against
     /// `base_dir`, and validates.
     pub fn from_toml_str(text: &str, path: &Path, base_dir: &Path) -> Result<Self> {
+        // Fields the experiment derives are refused by name, not ignored; text that is no
+        // TOML table gets the typed parse's error below.
+        if let Ok(table) = toml::from_str::<toml::Table>(text) {
+            super::validate::refuse_derived(&table).map_err(|issue| issue.at(path))?;
+        }
         let mut cfg: ExperimentConfig =
             toml::from_str(text).map_err(|e| ImitationError::Parse {
                 path: path.to_path_buf(),
@@ -474,6 +480,25 @@ impl ExperimentConfig {
     pub fn load(path: &Path) -> Result<Self> {
         let text = crate::fsutil::read_text(path, crate::fsutil::MAX_CONFIG_BYTES)?;
         let dir = path.parent().unwrap_or(Path::new("."));
+        Self::from_toml_str(&text, path, dir)
+    }
+
+    /// Loads the config an experiment folder saved beside its results
+    /// ([`ExperimentDir::config`](super::ExperimentDir::config)), as [`Self::load`] does a
+    /// user's, except that the fields the experiment derives are dropped, not refused:
+    /// earlier lanekeeps wrote a `[train] seed` there that they never read.
+    pub fn load_saved(path: &Path) -> Result<Self> {
+        let text = crate::fsutil::read_text(path, crate::fsutil::MAX_CONFIG_BYTES)?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let mut table = toml::from_str::<toml::Table>(&text).ok();
+        let dropped = table.as_mut().is_some_and(super::validate::drop_derived);
+        let text = match table {
+            Some(t) if dropped => toml::to_string(&t).map_err(|e| ImitationError::Parse {
+                path: path.to_path_buf(),
+                reason: format!("cannot rewrite the saved config: {e}"),
+            })?,
+            _ => text,
+        };
         Self::from_toml_str(&text, path, dir)
     }
 

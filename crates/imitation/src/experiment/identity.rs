@@ -64,7 +64,8 @@ pub(super) fn check_identity(dir: &Path, cfg: &ExperimentConfig) -> Result<()> {
                 .into(),
         });
     }
-    let saved: Identity = read_json(&path)?;
+    let mut saved: Identity = read_json(&path)?;
+    super::validate::drop_derived_json(&mut saved.config);
     let now = Identity::of(cfg);
     if saved.version != now.version {
         return Err(ImitationError::Refused {
@@ -89,4 +90,40 @@ pub(super) fn check_identity(dir: &Path, cfg: &ExperimentConfig) -> Result<()> {
         });
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A folder whose identity an earlier lanekeep wrote, with the `train.seed` it saved
+    /// and never read, resumes; any other difference is still refused, naming the field.
+    #[test]
+    fn an_earlier_identity_resumes_without_its_training_seed_and_nothing_else_differs() {
+        let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let cfg = ExperimentConfig::preset("tiny", &repo).unwrap();
+        let dir = std::env::temp_dir().join(format!("lanekeep-identity-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let write = |edit: &dyn Fn(&mut serde_json::Value)| {
+            let mut id = Identity::of(&cfg);
+            edit(&mut id.config);
+            let text = serde_json::to_string(&id).unwrap();
+            std::fs::write(ExperimentDir(&dir).identity(), text).unwrap();
+        };
+        write(&|_| {});
+        check_identity(&dir, &cfg).unwrap();
+        assert!(Identity::of(&cfg).config["train"].get("seed").is_none());
+        write(&|c| c["train"]["seed"] = 20180423.into());
+        check_identity(&dir, &cfg).unwrap();
+        write(&|c| {
+            c["train"]["seed"] = 20180423.into();
+            c["train"]["epochs"] = 3.into();
+        });
+        let e = check_identity(&dir, &cfg).unwrap_err().to_string();
+        assert!(
+            e.contains("train.epochs") && !e.contains("train.seed"),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

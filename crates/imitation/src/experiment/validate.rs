@@ -40,6 +40,56 @@ pub(crate) fn issue(field: &str, reason: impl Into<String>) -> ConfigIssue {
     }
 }
 
+/// Fields a config may not set because the experiment derives them: (section, key, why).
+/// A value there could only be ignored, so it is refused by name before the config is read.
+const DERIVED: [(&str, &str, &str); 1] = [(
+    "train",
+    "seed",
+    "is not a setting: every training's seed (its split, shuffling and dropout masks) \
+     derives from the experiment's `seed` and the training's name, so a value here would be \
+     ignored; set `seed` at the top level (a sweep varies it with `seeds`)",
+)];
+
+/// Refuses the fields of [`DERIVED`] in a config's TOML `table`.
+pub(crate) fn refuse_derived(table: &toml::Table) -> std::result::Result<(), ConfigIssue> {
+    for (section, key, why) in DERIVED {
+        if table
+            .get(section)
+            .and_then(toml::Value::as_table)
+            .is_some_and(|t| t.contains_key(key))
+        {
+            return Err(issue(&format!("{section}.{key}"), why));
+        }
+    }
+    Ok(())
+}
+
+/// Drops the fields of [`DERIVED`] from the TOML `table` of a config that an experiment
+/// folder saved, where they are no user's setting: lanekeep wrote a `[train] seed` into
+/// every saved config before 2026-12-24 and never read it. Says whether one was there.
+pub(crate) fn drop_derived(table: &mut toml::Table) -> bool {
+    let mut dropped = false;
+    for (section, key, _) in DERIVED {
+        if let Some(t) = table.get_mut(section).and_then(toml::Value::as_table_mut) {
+            dropped |= t.remove(key).is_some();
+        }
+    }
+    dropped
+}
+
+/// [`drop_derived`] for the config inside a folder's identity (JSON), so that a folder an
+/// earlier lanekeep wrote still resumes: its results cannot depend on a field never read.
+pub(crate) fn drop_derived_json(config: &mut serde_json::Value) {
+    for (section, key, _) in DERIVED {
+        if let Some(t) = config
+            .get_mut(section)
+            .and_then(serde_json::Value::as_object_mut)
+        {
+            t.remove(key);
+        }
+    }
+}
+
 impl ExperimentConfig {
     /// Checks ranges and consistency; the message names the field.
     pub fn validate(&self) -> std::result::Result<(), ConfigIssue> {
