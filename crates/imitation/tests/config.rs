@@ -47,6 +47,16 @@ fn with(table: &str, key: &str, value: &str) -> String {
     }
 }
 
+/// Loads `tiny.toml` with `key = value` set in `[table]` and checks that it is refused
+/// with an error naming the file, `field` and `why`.
+fn refused(table: &str, key: &str, value: &str, field: &str, why: &str) {
+    let e = load(&with(table, key, value)).unwrap_err();
+    assert!(
+        e.contains("mem/exp.toml") && e.contains(field) && e.contains(why),
+        "{field}: {e}"
+    );
+}
+
 #[test]
 fn absurd_counts_are_refused_with_the_field_and_the_limit() {
     load(&tiny_text()).unwrap();
@@ -60,11 +70,7 @@ fn absurd_counts_are_refused_with_the_field_and_the_limit() {
         ("ewc", "lambda", "1e300", "ewc.lambda"),
         ("train", "batch_size", "100000000", "batch_size"),
     ] {
-        let e = load(&with(table, key, value)).unwrap_err();
-        assert!(
-            e.contains("mem/exp.toml") && e.contains(field) && e.contains("limit"),
-            "{field}: {e}"
-        );
+        refused(table, key, value, field, "limit");
     }
 }
 
@@ -74,12 +80,12 @@ fn absurd_counts_are_refused_with_the_field_and_the_limit() {
 /// field; true, or leaving it out, loads.
 #[test]
 fn a_stopping_rule_that_cannot_be_turned_off_is_refused_when_turned_off() {
-    let e = load(&with("", "stop_when_all_finished", "false")).unwrap_err();
-    assert!(
-        e.contains("mem/exp.toml")
-            && e.contains("stop_when_all_finished")
-            && e.contains("anything left to collect"),
-        "{e}"
+    refused(
+        "",
+        "stop_when_all_finished",
+        "false",
+        "stop_when_all_finished",
+        "anything left to collect",
     );
     assert!(
         load(&with("", "stop_when_all_finished", "true"))
@@ -102,12 +108,12 @@ fn a_stopping_rule_that_cannot_be_turned_off_is_refused_when_turned_off() {
 /// the config saved beside the results no longer writes one, and loads back as it was.
 #[test]
 fn a_training_seed_which_the_experiment_derives_is_refused_not_ignored() {
-    let e = load(&with("train", "seed", "7")).unwrap_err();
-    assert!(
-        e.contains("mem/exp.toml")
-            && e.contains("train.seed")
-            && e.contains("derives from the experiment's `seed`"),
-        "{e}"
+    refused(
+        "train",
+        "seed",
+        "7",
+        "train.seed",
+        "derives from the experiment's `seed`",
     );
     let cfg = load(&tiny_text()).unwrap();
     let saved = cfg.to_toml();
