@@ -19,7 +19,7 @@
 //! 32 KiB, 2 ways and 64-byte lines. So one machine reads the same L1 every run, hybrid
 //! CPUs included, wherever the threads land, and `taskset` does not change it.
 //!
-//! Golden tables (`tests/golden/*/platform.txt`) are exact only where this line, and the
+//! Golden tables (`tests/golden/*/<platform>/platform.txt`) are exact only where this line, and the
 //! render adapter, match the ones they were blessed with.
 
 /// The L1 data cache as gemm sees it: bytes, associativity (ways), line bytes.

@@ -8,7 +8,8 @@
 //!   `summary.md` to open first.
 //! - [`stats`] and [`sweep`]: intervals over seeds, claim verdicts, and `lanekeep sweep
 //!   report DIR`'s statistics over a sweep's cells.
-//! - [`golden`]: comparing distance tables with committed golden files.
+//! - [`golden`]: comparing distance tables with committed golden files, and
+//!   [`golden_set`]: one set of them per platform.
 //! - [`thesis`] and [`fidelity`]: the thesis's tables as data, and `fidelity.md`, an
 //!   experiment read against them.
 //!
@@ -23,6 +24,7 @@ pub mod fidelity;
 pub mod figures;
 pub mod fsutil;
 pub mod golden;
+pub mod golden_set;
 pub mod map;
 pub mod stats;
 pub mod sweep;
