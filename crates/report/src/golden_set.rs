@@ -205,6 +205,14 @@ impl GoldenSets {
     ) -> Result<Blessed> {
         let platform = platform.trim().to_string();
         let name = folder_name(&platform);
+        if name.is_empty() {
+            return Err(ReportError::Input {
+                path: self.root.clone(),
+                reason: format!(
+                    "cannot bless for platform {platform:?}: it has no letters or digits to name a folder"
+                ),
+            });
+        }
         let mut new = BTreeMap::new();
         for (file, text) in tables {
             if !file.ends_with(".csv") || file.contains(['/', '\\']) || file.starts_with('.') {
@@ -399,9 +407,15 @@ mod tests {
         std::fs::remove_file(dir.join(PLATFORM_FILE)).unwrap();
         let e = sets.list().unwrap_err().to_string();
         assert!(e.contains("platform.txt"), "{e}");
-        // A table name with a path in it.
+        // A table name with a path in it, and a platform that names no folder.
         let bad = vec![("../x.csv".to_string(), String::new())];
         assert!(sets.bless(AVX2, &bad, Bless::Add).is_err());
+        let e = sets
+            .bless(" ; ", &tables("1.0"), Bless::Add)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no letters or digits"), "{e}");
+        assert!(sets.root().is_dir(), "the root stays where it was");
         std::fs::remove_dir_all(sets.root()).unwrap();
     }
 
