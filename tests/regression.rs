@@ -87,13 +87,10 @@ fn tiny_experiment_distance_tables_match_the_goldens() {
         let _ = std::fs::remove_dir_all(&out);
         return;
     }
-    let all = sets.list().unwrap();
-    let (set, tol) = match all.iter().find(|s| s.platform == here) {
+    let (set, tol) = match sets.find(&here).unwrap() {
         Some(set) => (set, Tolerance::Exact),
         None => {
-            let set = all
-                .first()
-                .expect("tests/golden/tiny/ has no golden set (bless with LANEKEEP_BLESS=1)");
+            let all = sets.list().unwrap();
             eprintln!(
                 "no golden set for this platform ({here}; sets: {}): comparing the tables' shape only",
                 all.iter()
@@ -101,6 +98,10 @@ fn tiny_experiment_distance_tables_match_the_goldens() {
                     .collect::<Vec<_>>()
                     .join(" | ")
             );
+            let set = all
+                .into_iter()
+                .next()
+                .expect("tests/golden/tiny/ has no golden set (bless with LANEKEEP_BLESS=1)");
             (
                 set,
                 Tolerance::Loose {

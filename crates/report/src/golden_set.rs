@@ -223,8 +223,7 @@ impl GoldenSets {
             }
             new.insert(file.clone(), text.clone());
         }
-        let old = self.find(&platform)?;
-        let moved = match &old {
+        let moved = match self.find(&platform)? {
             Some(set) => set.tables()? != new,
             None => true,
         };
