@@ -24,6 +24,10 @@ pub struct VehicleConfig {
     pub max_wheel_angle_deg: f64,
     /// Fastest change of the front-wheel angle, degrees per second.
     pub max_steer_rate_deg_s: f64,
+    /// Time constant of the steering actuator's first-order lag, seconds: the wheels
+    /// follow the command through it, then the rate limit (0: no lag, the wheels head for
+    /// the command at once).
+    pub steer_lag_s: f64,
 }
 
 impl Default for VehicleConfig {
@@ -37,6 +41,7 @@ impl Default for VehicleConfig {
             wheel_radius_m: 0.32,
             max_wheel_angle_deg: 30.0,
             max_steer_rate_deg_s: 90.0,
+            steer_lag_s: 0.0,
         }
     }
 }
@@ -211,6 +216,7 @@ impl SimConfig {
             v.max_steer_rate_deg_s,
             3600.0,
         )?;
+        range("vehicle.steer_lag_s", v.steer_lag_s, 0.0, 2.0)?;
         if v.wheelbase_m >= v.length_m {
             return Err(bad("vehicle.wheelbase_m", "must be shorter than the body"));
         }

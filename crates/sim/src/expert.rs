@@ -39,6 +39,13 @@ impl PurePursuit {
 
     /// The expert's command for `obs` (also its imitation label).
     pub fn command(&mut self, obs: &Observation<'_>) -> f64 {
+        self.aim(obs, 0.0).command
+    }
+
+    /// Pure pursuit towards a line `offset_m` left of the right-lane centre (negative:
+    /// right of it): the command, and the route's arc length at the predicted rear
+    /// axle's foot point.
+    pub fn aim(&mut self, obs: &Observation<'_>, offset_m: f64) -> Aim {
         let p = obs.pose;
         // Predict the pose `lead_s` ahead on the current arc (bicycle model).
         let ds = obs.speed_mps * self.lead_s;
@@ -49,14 +56,26 @@ impl PurePursuit {
         let rx = cx - obs.rear_axle_offset_m * yaw.cos();
         let ry = cy - obs.rear_axle_offset_m * yaw.sin();
         let f = self.projector.project(obs.track, rx, ry, yaw);
-        let lane = obs.track.right_lane_offset();
+        let lane = obs.track.right_lane_offset() + offset_m;
         let (tx, ty) = obs.track.offset_point(f.s + self.lookahead_m, lane);
         let (dx, dy) = (tx - rx, ty - ry);
         let d = dx.hypot(dy).max(1e-6);
         let alpha = dy.atan2(dx) - yaw;
         let delta = (2.0 * obs.wheelbase_m * alpha.sin() / d).atan();
-        (delta / obs.max_wheel_angle).clamp(-1.0, 1.0)
+        Aim {
+            command: (delta / obs.max_wheel_angle).clamp(-1.0, 1.0),
+            foot_s: f.s,
+        }
     }
+}
+
+/// What [`PurePursuit::aim`] found.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Aim {
+    /// The steering command, in [-1, 1].
+    pub command: f64,
+    /// Arc length of the predicted rear axle's foot point on the route, metres.
+    pub foot_s: f64,
 }
 
 impl Driver for PurePursuit {

@@ -13,7 +13,8 @@
 //! out of time. The same seed reproduces a run bit for bit; every random stream is derived
 //! from it by name ([`lanekeep_seed`]).
 //!
-//! Drivers implement [`Driver`]; the scripted expert is [`PurePursuit`].
+//! Drivers implement [`Driver`]; the scripted expert is [`PurePursuit`], and the
+//! thesis's human at a joystick is [`Human`] on top of it (chosen by [`ExpertConfig`]).
 //!
 //! ```
 //! use std::path::Path;
@@ -34,6 +35,8 @@ pub mod driver;
 pub mod episode;
 pub mod error;
 pub mod expert;
+pub mod expert_config;
+pub mod human;
 pub mod trajectory;
 pub mod vehicle;
 
@@ -41,6 +44,8 @@ pub use config::{NoiseConfig, SimConfig, VehicleConfig};
 pub use driver::{CameraFrame, Constant, Driver, Mixture, Observation};
 pub use episode::{EndReason, RunRecord, Simulation, TrajectoryPoint, run_episode};
 pub use error::{Result, SimError};
-pub use expert::PurePursuit;
+pub use expert::{Aim, PurePursuit};
+pub use expert_config::{Expert, ExpertConfig, ExpertKind};
+pub use human::{Human, HumanConfig};
 pub use trajectory::{TRAJECTORY_HEADER, parse_trajectory_csv, trajectory_csv};
 pub use vehicle::{BodyPose, CarWorld, Pose2};

@@ -51,6 +51,10 @@ pub struct CarWorld {
     wheel_angle: f64,
     max_angle: f64,
     max_rate_per_step: f64,
+    /// The steering lag's share of the gap closed per physics step (`None`: no lag).
+    lag_follow: Option<f64>,
+    /// The lagged steering target, radians.
+    lagged: f64,
     dt: f64,
     target_speed: f64,
 }
@@ -125,16 +129,22 @@ impl CarWorld {
             wheel_angle: 0.0,
             max_angle: v.max_wheel_angle_deg.to_radians(),
             max_rate_per_step: v.max_steer_rate_deg_s.to_radians() * dt,
+            lag_follow: (v.steer_lag_s > 0.0).then(|| 1.0 - (-dt / v.steer_lag_s).exp()),
+            lagged: 0.0,
             dt,
             target_speed: cfg.speed_mps(),
         }
     }
 
     /// Advances one physics step with steering command `steer` in [-1, 1] (positive =
-    /// left). The front-wheel angle moves towards `steer * max_angle` at the rate limit;
-    /// the speed controller holds the target speed.
+    /// left). The front-wheel angle moves towards `steer * max_angle` through the
+    /// actuator's lag, at the rate limit; the speed controller holds the target speed.
     pub fn step(&mut self, steer: f64) {
-        let target = steer.clamp(-1.0, 1.0) * self.max_angle;
+        let mut target = steer.clamp(-1.0, 1.0) * self.max_angle;
+        if let Some(follow) = self.lag_follow {
+            self.lagged += follow * (target - self.lagged);
+            target = self.lagged;
+        }
         let delta =
             (target - self.wheel_angle).clamp(-self.max_rate_per_step, self.max_rate_per_step);
         self.wheel_angle += delta;

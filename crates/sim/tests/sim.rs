@@ -4,8 +4,8 @@ use std::path::{Path, PathBuf};
 
 use lanekeep_seed as seed;
 use lanekeep_sim::{
-    CarWorld, Constant, Driver, EndReason, Mixture, NoiseConfig, Observation, Pose2, PurePursuit,
-    RunRecord, SimConfig, run_episode,
+    CarWorld, Constant, Driver, EndReason, ExpertConfig, Mixture, NoiseConfig, Observation, Pose2,
+    PurePursuit, RunRecord, SimConfig, run_episode,
 };
 use lanekeep_track::Track;
 
@@ -123,6 +123,42 @@ fn speed_is_held_and_yaw_rate_matches_the_bicycle_model() {
     );
     // Positive steering turns left (counter-clockwise).
     assert!(car.pose().yaw > 0.5);
+}
+
+/// The steering actuator's lag: the wheels follow a step command more slowly than the
+/// rate limit alone lets them, and with no lag they move exactly as before.
+#[test]
+fn a_steering_lag_slows_the_wheels_and_none_leaves_them_as_they_were() {
+    let start = Pose2 {
+        x: 0.0,
+        y: 0.0,
+        yaw: 0.0,
+    };
+    let bounds = (-50.0, -50.0, 50.0, 50.0);
+    let angles = |lag: f64| {
+        let mut cfg = SimConfig::default();
+        cfg.vehicle.steer_lag_s = lag;
+        let mut car = CarWorld::new(&cfg, start, bounds);
+        (0..60)
+            .map(|_| {
+                car.step(0.3);
+                car.wheel_angle()
+            })
+            .collect::<Vec<f64>>()
+    };
+    let (none, lagged) = (angles(0.0), angles(0.3));
+    let target = 0.3 * 30f64.to_radians();
+    // Without lag the rate limit alone: at the target within 0.1 s.
+    assert!((none[6] - target).abs() < 1e-9, "{:?}", &none[..8]);
+    // With 0.3 s of lag, after one time constant about 63 % of the way (the rate limit
+    // never binds at this size of step).
+    let at_tau = lagged[17];
+    assert!(
+        (at_tau / target - (1.0 - (-1.0f64).exp())).abs() < 0.05,
+        "{at_tau} of {target}"
+    );
+    assert!(lagged.windows(2).all(|w| w[1] >= w[0]));
+    assert!(lagged[59] < target && lagged[59] > 0.95 * target);
 }
 
 #[test]
@@ -311,4 +347,131 @@ fn an_episode_can_start_part_way_along_the_route() {
         .observe(None)
         .pose;
     assert_eq!(a, b);
+}
+
+fn human_run(track: &Track, cfg: &SimConfig, seed: u64) -> RunRecord {
+    run_episode(
+        track,
+        cfg,
+        &mut ExpertConfig::default().build(cfg, seed),
+        seed,
+    )
+    .unwrap()
+}
+
+/// The human-like expert on the three thesis tracks and the extrapolation tracks, five
+/// seeded runs each: it finishes every one, inside its lane (the car's centre within
+/// 0.85 m of the lane centre, so its body never crosses a line), wandering more than pure
+/// pursuit does.
+#[test]
+fn the_human_expert_finishes_every_shipped_track_in_every_run() {
+    let cfg = SimConfig::default();
+    for name in [
+        "train1",
+        "train2",
+        "test",
+        "extrapolation/train1",
+        "extrapolation/train2",
+        "extrapolation/test",
+    ] {
+        let t = Track::load(repo().join(format!("tracks/{name}.toml"))).unwrap();
+        for run in 1..=5 {
+            let run_seed = seed::run_seed(seed::THESIS_SEED, name, run);
+            let r = human_run(&t, &cfg, run_seed);
+            assert!(
+                r.finished,
+                "{name} run {run}: {:?} at s = {}",
+                r.end, r.end_s
+            );
+            assert!(
+                r.max_abs_lateral_m < 0.85,
+                "{name} run {run}: {}",
+                r.max_abs_lateral_m
+            );
+            let pp = expert_run(&t, &cfg, run_seed);
+            assert!(
+                r.mean_abs_lateral_m > pp.mean_abs_lateral_m,
+                "{name} run {run}: the human {} against pure pursuit {}",
+                r.mean_abs_lateral_m,
+                pp.mean_abs_lateral_m
+            );
+        }
+    }
+}
+
+/// The human expert is seeded: the same run seed gives the same run to the last bit (on
+/// any thread), another seed another run; `reset` starts the same run again.
+#[test]
+fn the_human_expert_is_deterministic_per_seed() {
+    let t = fixture("short_curves");
+    let cfg = SimConfig::default();
+    let a = human_run(&t, &cfg, 42);
+    assert_eq!(bits(&a), bits(&human_run(&t, &cfg, 42)));
+    let t2 = t.clone();
+    let other_thread = std::thread::spawn(move || human_run(&t2, &SimConfig::default(), 42))
+        .join()
+        .unwrap();
+    assert_eq!(bits(&a), bits(&other_thread));
+    assert_ne!(bits(&a), bits(&human_run(&t, &cfg, 43)));
+    // The actuator noise alone off: the human's own noise still makes seeds differ.
+    let quiet = SimConfig {
+        noise: NoiseConfig::none(),
+        ..SimConfig::default()
+    };
+    assert_ne!(
+        bits(&human_run(&t, &quiet, 1)),
+        bits(&human_run(&t, &quiet, 2))
+    );
+    // One expert driven twice, reset between: the same run.
+    let mut e = ExpertConfig::default().build(&cfg, 42);
+    let first = run_episode(&t, &cfg, &mut e, 42).unwrap();
+    let again = run_episode(&t, &cfg, &mut e, 42).unwrap();
+    assert_eq!(bits(&first), bits(&again));
+    assert_eq!(bits(&first), bits(&a));
+}
+
+/// `kind = "pure_pursuit"` is the pure-pursuit expert lanekeep had before the human
+/// model, bit for bit: every earlier figure can be rerun.
+#[test]
+fn the_pure_pursuit_kind_is_the_old_expert_bit_for_bit() {
+    let t = fixture("short_curves");
+    let cfg = SimConfig::default();
+    let old = expert_run(&t, &cfg, 9);
+    let mut e = ExpertConfig::pure_pursuit().build(&cfg, 9);
+    assert_eq!(bits(&run_episode(&t, &cfg, &mut e, 9).unwrap()), bits(&old));
+}
+
+/// The human's command is not a function of the pose alone: two runs through nearly the
+/// same states label them differently (the remnant), unlike pure pursuit's.
+#[test]
+fn the_human_expert_labels_the_same_state_differently_from_run_to_run() {
+    let t = fixture("short_straight");
+    let cfg = SimConfig {
+        noise: NoiseConfig::none(),
+        ..SimConfig::default()
+    };
+    let commands = |seed: u64| {
+        let mut e = ExpertConfig::default().build(&cfg, seed);
+        let mut sim = lanekeep_sim::Simulation::new(&t, &cfg, seed).unwrap();
+        let mut out = Vec::new();
+        loop {
+            let c = e.command(&sim.observe(None));
+            out.push(c);
+            if sim.step_decision(c).is_some() {
+                break out;
+            }
+        }
+    };
+    let (a, b) = (commands(1), commands(2));
+    let n = a.len().min(b.len());
+    let rms = (a[..n]
+        .iter()
+        .zip(&b[..n])
+        .map(|(x, y)| (x - y).powi(2))
+        .sum::<f64>()
+        / n as f64)
+        .sqrt();
+    // On a straight, pure pursuit with no noise steers (nearly) the same every run; the
+    // human differs by about its remnant and wander.
+    assert!(rms > 0.02, "rms difference {rms}");
 }
