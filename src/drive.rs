@@ -8,12 +8,14 @@ use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use lanekeep_imitation::{
-    PolicyDriver, SafetyConfig, camera_pose, drive_supervised, drive_with_camera, run_round,
+    PolicyDriver, SafetyConfig, Watch, camera_pose, drive_supervised, drive_with_camera, run_round,
 };
 use lanekeep_policy::{PilotNet, load_checkpoint};
 use lanekeep_render::{CameraConfig, Renderer};
 use lanekeep_report::{MapOptions, MapPath, write_atomic, write_map};
-use lanekeep_sim::{Driver, EndReason, PurePursuit, RunRecord, SimConfig, run_episode};
+use lanekeep_sim::{
+    Driver, EndReason, ExpertConfig, ExpertKind, RunRecord, SimConfig, run_episode,
+};
 use serde::Serialize;
 
 use crate::DriverKind;
@@ -73,6 +75,37 @@ pub struct DriveArgs {
     /// Pure-pursuit look-ahead, metres.
     #[arg(long, default_value_t = 6.0)]
     pub lookahead: f64,
+    /// Which expert drives (`--driver expert`) and supervises (`--supervised`).
+    #[arg(long, value_enum, default_value_t = ExpertArg::Human)]
+    pub expert: ExpertArg,
+    /// The expert's settings (TOML: an experiment's `[expert]` table, e.g. `kind`,
+    /// `lookahead_m`, `[human] reaction_s`); replaces --expert and --lookahead.
+    #[arg(long, conflicts_with_all = ["expert", "lookahead"])]
+    pub expert_config: Option<PathBuf>,
+}
+
+/// `--expert`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ExpertArg {
+    /// The human-like joystick driver on the pure-pursuit controller (the experiments'
+    /// default): reaction delay, arm lag, correlated noise, a wandering line.
+    Human,
+    /// The pure-pursuit controller alone.
+    PurePursuit,
+}
+
+impl ExpertArg {
+    /// The expert's config with look-ahead `lookahead_m` and the human model's defaults.
+    pub fn config(self, lookahead_m: f64) -> ExpertConfig {
+        ExpertConfig {
+            kind: match self {
+                ExpertArg::Human => ExpertKind::Human,
+                ExpertArg::PurePursuit => ExpertKind::PurePursuit,
+            },
+            lookahead_m,
+            ..ExpertConfig::default()
+        }
+    }
 }
 
 /// `--takeover`.
@@ -114,6 +147,8 @@ struct Resolved<'a> {
     runs: u32,
     seed: u64,
     lookahead_m: f64,
+    /// The expert who drives or supervises.
+    expert: ExpertConfig,
     /// Checkpoint of `--driver policy`.
     model: Option<String>,
     /// Graphics backend asked for when the camera is on: GL llvmpipe and Vulkan lavapipe
@@ -123,10 +158,16 @@ struct Resolved<'a> {
     camera: &'a CameraConfig,
 }
 
-fn make_driver<'a>(args: &DriveArgs, net: Option<&'a PilotNet>) -> Box<dyn Driver + Send + 'a> {
+/// The driver of the run with seed `seed`.
+fn make_driver<'a>(
+    args: &DriveArgs,
+    net: Option<&'a PilotNet>,
+    (cfg, expert): (&SimConfig, &ExpertConfig),
+    seed: u64,
+) -> Box<dyn Driver + Send + 'a> {
     match (args.driver, net) {
         (DriverKind::Policy, Some(net)) => Box::new(PolicyDriver::new(net)),
-        _ => Box::new(PurePursuit::new(args.lookahead, 0.1)),
+        _ => Box::new(expert.build(cfg, seed)),
     }
 }
 
@@ -159,6 +200,7 @@ pub fn run(args: &DriveArgs) -> Result<()> {
     let mut inputs: Vec<&std::path::Path> = args.tracks.iter().map(|t| t.as_path()).collect();
     inputs.extend(model_files.iter().map(|m| m.as_path()));
     inputs.extend(args.sim_config.as_deref());
+    inputs.extend(args.expert_config.as_deref());
     inputs.extend(args.camera.as_deref());
     lanekeep_imitation::check_apart(&args.out, &inputs, "output folder")?;
     if let Some(frames) = &args.frames {
@@ -166,6 +208,10 @@ pub fn run(args: &DriveArgs) -> Result<()> {
     }
     let tracks = load_tracks(&args.tracks)?;
     let cfg = load_sim_config(args.sim_config.as_deref())?;
+    let expert = match &args.expert_config {
+        Some(p) => ExpertConfig::load(p)?,
+        None => args.expert.config(args.lookahead),
+    };
     let cam = crate::output::load_camera_config(args.camera.as_deref())?;
     if net.is_some() {
         lanekeep_policy::check_input_size(cam.input_width, cam.input_height)
@@ -178,7 +224,9 @@ pub fn run(args: &DriveArgs) -> Result<()> {
     )?;
     let traj_dir = args.out.join("trajectories");
     ensure_dir(&traj_dir)?;
-    let driver_name = make_driver(args, net.as_ref()).name().to_string();
+    let driver_name = make_driver(args, net.as_ref(), (&cfg, &expert), args.seed)
+        .name()
+        .to_string();
     write_json(
         &args.out.join("config.json"),
         &Resolved {
@@ -190,7 +238,8 @@ pub fn run(args: &DriveArgs) -> Result<()> {
                 .collect(),
             runs: args.runs,
             seed: args.seed,
-            lookahead_m: args.lookahead,
+            lookahead_m: expert.lookahead_m,
+            expert,
             model: args.model.as_ref().map(|m| m.display().to_string()),
             backend: (net.is_some() || args.frames.is_some())
                 .then(|| format!("{:?}", args.backend).to_lowercase()),
@@ -231,7 +280,7 @@ pub fn run(args: &DriveArgs) -> Result<()> {
             &|done, _| bar.set_position(done),
             |job, renderer| {
                 let nt = &tracks[job.track_index];
-                let mut d = make_driver(args, net.as_ref());
+                let mut d = make_driver(args, net.as_ref(), (&cfg, &expert), job.seed);
                 match renderer {
                     None => Ok((run_episode(&nt.track, &cfg, &mut *d, job.seed)?, None)),
                     Some(r) => drive_with_camera_saving(
@@ -239,7 +288,7 @@ pub fn run(args: &DriveArgs) -> Result<()> {
                         r,
                         nt,
                         job.run,
-                        (&cfg, &cam),
+                        (&cfg, &cam, &expert),
                         &mut *d,
                         job.seed,
                     ),
@@ -326,7 +375,7 @@ fn drive_with_camera_saving(
     r: &mut Renderer,
     nt: &NamedTrack,
     run: u32,
-    (cfg, cam): (&SimConfig, &CameraConfig),
+    (cfg, cam, expert): (&SimConfig, &CameraConfig, &ExpertConfig),
     driver: &mut dyn Driver,
     run_seed: u64,
 ) -> lanekeep_imitation::Result<(RunRecord, Option<u32>)> {
@@ -362,10 +411,14 @@ fn drive_with_camera_saving(
             run_seed,
             r,
             driver,
-            &SafetyConfig::default(),
-            match args.takeover {
-                TakeoverArg::Supervisor => lanekeep_imitation::Criterion::Supervisor,
-                TakeoverArg::Rule => lanekeep_imitation::Criterion::Disagreement,
+            Watch {
+                safety: &SafetyConfig::default(),
+                criterion: match args.takeover {
+                    TakeoverArg::Supervisor => lanekeep_imitation::Criterion::Supervisor,
+                    TakeoverArg::Rule => lanekeep_imitation::Criterion::Disagreement,
+                },
+                classifier: None,
+                expert: *expert,
             },
             |obs, input, _| {
                 save(obs, input)?;

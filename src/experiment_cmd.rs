@@ -38,6 +38,10 @@ pub struct ExperimentArgs {
     /// ewc_sd_rehearsal, dagger, ewc_sd_online).
     #[arg(long, value_delimiter = ',', conflicts_with = "resume")]
     algorithms: Vec<String>,
+    /// The clean variant: the task before the human-like expert and the steering lag
+    /// (the bare pure-pursuit expert, instant wheels), to rerun earlier figures.
+    #[arg(long, conflicts_with = "resume")]
+    clean: bool,
     /// Worker threads (0: one per core). Results do not depend on it.
     #[arg(long, default_value_t = 0)]
     jobs: usize,
@@ -96,6 +100,9 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
                 ExperimentConfig::preset(preset.as_deref().unwrap_or("quick"), &repo_root())?
             }
         };
+        if args.clean {
+            cfg = cfg.clean();
+        }
         if let Some(n) = args.iterations {
             cfg.iterations = n;
         }

@@ -44,6 +44,9 @@ pub struct RecordArgs {
     /// supersample, ...); the defaults otherwise.
     #[arg(long)]
     pub camera: Option<PathBuf>,
+    /// Which expert drives and labels.
+    #[arg(long, value_enum, default_value_t = crate::drive::ExpertArg::Human)]
+    pub expert: crate::drive::ExpertArg,
 }
 
 /// `lanekeep record`.
@@ -100,6 +103,7 @@ pub fn record(args: &RecordArgs) -> Result<()> {
         track_name: nt.stem.clone(),
         max_runs: 1000,
         every: 1.0,
+        expert: args.expert.config(6.0),
     };
     let summary = record_expert(&nt.track, &cfg, &mut renderer, &mut writer, &plan, |n| {
         bar.set_position(n)

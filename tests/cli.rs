@@ -53,7 +53,8 @@ fn drive_writes_runs_json_trajectories_and_maps() {
         for key in ["distance_m", "progress_m", "max_abs_lateral_m"] {
             assert!(r[key].as_f64().unwrap() >= 0.0, "{key}");
         }
-        assert!(r["max_abs_lateral_m"].as_f64().unwrap() < 0.5);
+        // The human-like expert (the default) wanders, but its body stays in its lane.
+        assert!(r["max_abs_lateral_m"].as_f64().unwrap() < 0.85);
         let csv =
             std::fs::read_to_string(out.join(format!("trajectories/{track}-run{}.csv", i % 2 + 1)))
                 .unwrap();
@@ -70,6 +71,7 @@ fn drive_writes_runs_json_trajectories_and_maps() {
         serde_json::from_str(&std::fs::read_to_string(out.join("config.json")).unwrap()).unwrap();
     assert_eq!(cfg["seed"], 20180423);
     assert_eq!(cfg["sim"]["speed_kmh"], 20.0);
+    assert_eq!(cfg["expert"]["kind"], "human");
     let _ = std::fs::remove_dir_all(&out);
 }
 

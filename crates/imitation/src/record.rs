@@ -3,7 +3,7 @@
 
 use lanekeep_render::Renderer;
 use lanekeep_seed as seed;
-use lanekeep_sim::{Driver, PurePursuit, SimConfig};
+use lanekeep_sim::{ExpertConfig, SimConfig};
 use lanekeep_track::Track;
 
 use crate::camera_loop::drive_with_camera;
@@ -27,6 +27,8 @@ pub struct RecordPlan {
     /// Keep one decision in this many (1.0: every decision; fractional strides keep
     /// decisions `floor(j * every)`, spreading the samples evenly along the route).
     pub every: f64,
+    /// The expert who drives (built anew for every run from its seed).
+    pub expert: ExpertConfig,
 }
 
 impl RecordPlan {
@@ -84,7 +86,6 @@ pub fn record_expert(
     let mut written = 0u64;
     let mut runs = 0;
     let mut simulated = 0.0;
-    let mut expert = PurePursuit::default();
     while written < plan.samples {
         if runs >= plan.max_runs {
             return Err(ImitationError::Failed {
@@ -97,7 +98,7 @@ pub fn record_expert(
         }
         runs += 1;
         let run_seed = seed::run_seed(plan.seed, &plan.track_name, runs);
-        expert.reset();
+        let mut expert = plan.expert.build(cfg, run_seed);
         let rec = drive_with_camera(track, cfg, run_seed, renderer, |obs, input| {
             if written >= plan.samples {
                 return Ok(None);
@@ -149,6 +150,7 @@ mod tests {
             track_name: "t".into(),
             max_runs: 1,
             every,
+            expert: ExpertConfig::default(),
         }
     }
 

@@ -3,7 +3,7 @@
 
 use lanekeep_policy::PilotNet;
 use lanekeep_render::{Image, Renderer};
-use lanekeep_sim::{Driver, Observation, PurePursuit, RunRecord, SimConfig, Simulation};
+use lanekeep_sim::{Driver, Expert, ExpertConfig, Observation, RunRecord, SimConfig, Simulation};
 use lanekeep_track::Track;
 
 use crate::budget::Budget;
@@ -69,37 +69,19 @@ pub struct SupervisedRun {
     pub expert_decisions: u64,
 }
 
-/// Drives `policy` on `track` with the expert taking over by `safety`'s limits and
-/// `criterion`, calling `on_decision(obs, input, supervised)` at every decision (return
-/// `false` to stop).
-#[expect(
-    clippy::too_many_arguments,
-    reason = "the closed loop's parts, each distinct"
-)]
+/// Drives `policy` on `track` from the route start with `watch`'s expert taking over by
+/// its limits and criterion, calling `on_decision(obs, input, supervised)` at every
+/// decision (return `false` to stop).
 pub fn drive_supervised(
     track: &Track,
     cfg: &SimConfig,
     seed: u64,
     renderer: &mut Renderer,
     policy: &mut dyn Driver,
-    safety: &SafetyConfig,
-    criterion: Criterion,
+    watch: Watch<'_>,
     on_decision: impl FnMut(&Observation<'_>, &Image, &Supervised) -> Result<bool>,
 ) -> Result<SupervisedRun> {
-    drive_supervised_from(
-        track,
-        cfg,
-        seed,
-        0.0,
-        renderer,
-        policy,
-        Watch {
-            safety,
-            criterion,
-            classifier: None,
-        },
-        on_decision,
-    )
+    drive_supervised_from(track, cfg, seed, 0.0, renderer, policy, watch, on_decision)
 }
 
 /// [`drive_supervised`] starting at arc length `start_s`, watched by `watch` (with
@@ -123,7 +105,7 @@ pub fn drive_supervised_from(
     let at = Resumed {
         sim: Simulation::new_at(track, cfg, seed, start_s)?,
         rule,
-        expert: PurePursuit::default(),
+        expert: watch.expert.build(cfg, seed),
     };
     supervise(at, renderer, policy, watch, on_decision)
 }
@@ -132,7 +114,7 @@ pub fn drive_supervised_from(
 struct Resumed<'t> {
     sim: Simulation<'t>,
     rule: SafetyRule,
-    expert: PurePursuit,
+    expert: Expert,
 }
 
 /// The supervised loop of [`drive_supervised_from`] from `at` on.
@@ -199,7 +181,7 @@ pub struct FirstTakeover {
     commands: Vec<f64>,
     /// The rule and the expert just before its decision.
     rule: SafetyRule,
-    expert: PurePursuit,
+    expert: Expert,
 }
 
 impl FirstTakeover {
@@ -226,7 +208,7 @@ pub fn drive_watched(
     watch: Watch<'_>,
 ) -> Result<(RunRecord, Option<FirstTakeover>)> {
     let mut rule = watch.rule()?;
-    let mut expert = PurePursuit::default();
+    let mut expert = watch.expert.build(cfg, seed);
     policy.reset();
     let mut commands = Vec::new();
     let mut first = None;
@@ -305,6 +287,8 @@ pub struct Watch<'a> {
     pub criterion: Criterion,
     /// SafeDAgger's learned safety classifier, for [`Criterion::Classifier`].
     pub classifier: Option<&'a SafetyClassifier>,
+    /// Who watches and takes over: each run's expert is built from it and the run's seed.
+    pub expert: ExpertConfig,
 }
 
 impl Watch<'_> {

@@ -149,6 +149,72 @@ fn a_saved_config_from_an_earlier_lanekeep_still_loads_without_its_training_seed
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// The expert's settings are checked at load like every other: the field and its limit.
+#[test]
+fn the_experts_settings_out_of_range_are_refused_with_the_field() {
+    for (table, key, value, field) in [
+        (
+            "expert.human",
+            "reaction_s",
+            "-0.1",
+            "expert.human.reaction_s",
+        ),
+        (
+            "expert.human",
+            "remnant_sd",
+            "3.0",
+            "expert.human.remnant_sd",
+        ),
+        ("expert", "lookahead_m", "0.0", "expert.lookahead_m"),
+    ] {
+        refused(table, key, value, field, "limits");
+    }
+    refused(
+        "expert",
+        "kind",
+        "\"robot\"",
+        "mem/exp.toml",
+        "unknown variant",
+    );
+    refused(
+        "expert.human",
+        "reaction",
+        "0.3",
+        "mem/exp.toml",
+        "unknown field",
+    );
+}
+
+/// A config saved before the human expert existed has no `[expert]`: it ran with pure
+/// pursuit and loads (to report, to resume) as that, while a user's config without the
+/// section gets the human-like default.
+#[test]
+fn a_saved_config_without_an_expert_section_reads_as_the_pure_pursuit_it_ran_with() {
+    use lanekeep_sim::ExpertKind;
+    let dir = std::env::temp_dir().join(format!("lanekeep-cfg-expert-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let without: String = tiny_text()
+        .lines()
+        .filter(|l| !(l.starts_with("[expert]") || l.starts_with("kind = ")))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let old = dir.join("config.toml");
+    std::fs::write(&old, &without).unwrap();
+    let saved = ExperimentConfig::load_saved(&old).unwrap();
+    assert_eq!(saved.expert.kind, ExpertKind::PurePursuit);
+    assert_eq!(saved.expert, lanekeep_sim::ExpertConfig::pure_pursuit());
+    let user = ExperimentConfig::load(&old).unwrap();
+    assert_eq!(user.expert.kind, ExpertKind::Human);
+    // The shipped preset names the human expert; its clean variant is pure pursuit.
+    let tiny = load(&tiny_text()).unwrap();
+    assert_eq!(tiny.expert.kind, ExpertKind::Human);
+    let clean = tiny.clone().clean();
+    assert_eq!(clean.expert.kind, ExpertKind::PurePursuit);
+    assert_eq!(clean.name, "tiny-clean");
+    assert_eq!(clean.clone().clean(), clean);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 proptest::proptest! {
     #![proptest_config(proptest::prelude::ProptestConfig::with_cases(128))]
 

@@ -36,6 +36,7 @@ fn record(dir: &Path, samples: u64) -> Track {
         track_name: "short_straight".into(),
         max_runs: 10,
         every: 1.0,
+        expert: lanekeep_sim::ExpertConfig::default(),
     };
     let mut ticks = 0;
     let s = record_expert(&t, &SimConfig::default(), &mut r, &mut w, &plan, |_| {
@@ -68,7 +69,8 @@ fn records_labelled_frames_with_provenance_across_runs() {
     for s in ds.samples() {
         assert_eq!(s.track, "short_straight");
         assert_eq!(s.driver, Controller::Expert);
-        assert!(s.safe && s.steering.abs() < 0.2 && s.lateral_m.abs() < 0.5);
+        // The human-like expert wanders inside its lane and steers gently on a straight.
+        assert!(s.safe && s.steering.abs() < 0.35 && s.lateral_m.abs() < 0.85);
         assert!(s.s_m <= t.length());
     }
     // Frames are real images: a road below, not a blank buffer, and they change as the

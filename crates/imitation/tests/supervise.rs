@@ -9,7 +9,7 @@ use lanekeep_imitation::{
 };
 use lanekeep_policy::{Architecture, PilotNet};
 use lanekeep_render::{Backend, CameraConfig, Image, Renderer, SceneConfig};
-use lanekeep_sim::{Constant, Driver, EndReason, Observation, PurePursuit, SimConfig};
+use lanekeep_sim::{Constant, Driver, EndReason, ExpertConfig, Observation, SimConfig};
 use lanekeep_track::Track;
 
 fn fixture(name: &str) -> Track {
@@ -17,6 +17,16 @@ fn fixture(name: &str) -> Track {
         Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../tests/fixtures/{name}.toml")),
     )
     .unwrap()
+}
+
+/// The watch of `criterion` under `safety`, with the default (human-like) expert.
+fn watching(safety: &SafetyConfig, criterion: Criterion) -> Watch<'_> {
+    Watch {
+        safety,
+        criterion,
+        classifier: None,
+        expert: ExpertConfig::default(),
+    }
 }
 
 fn renderer(t: &Track) -> Renderer {
@@ -47,8 +57,7 @@ fn the_expert_rescues_a_bad_policy_and_the_takeovers_are_counted() {
         3,
         &mut r,
         &mut Constant(0.15),
-        &SafetyConfig::default(),
-        Criterion::Supervisor,
+        watching(&SafetyConfig::default(), Criterion::Supervisor),
         |obs, input, s| {
             assert_eq!(input.rgb.len(), 200 * 66 * 3);
             expert_frames += u64::from(s.verdict.control == InControl::Expert);
@@ -80,8 +89,7 @@ fn a_pilotnet_drives_from_camera_frames() {
         9,
         &mut r,
         &mut PolicyDriver::new(&net),
-        &SafetyConfig::default(),
-        Criterion::Supervisor,
+        watching(&SafetyConfig::default(), Criterion::Supervisor),
         |_, input, s| {
             // The command comes from this very frame.
             let p = f64::from(net.predict(&input.rgb).unwrap()[0]);
@@ -101,14 +109,9 @@ fn a_pilotnet_drives_from_camera_frames() {
 fn collection_keeps_expert_frames_and_takeover_triggers_as_the_experts() {
     use lanekeep_imitation::{
         Budget, CollectPlan, Controller, Dataset, DatasetWriter, FrameShape, collect_supervised,
-        supervise::Watch,
     };
     let safety = SafetyConfig::default();
-    let watch = Watch {
-        safety: &safety,
-        criterion: Criterion::Supervisor,
-        classifier: None,
-    };
+    let watch = watching(&safety, Criterion::Supervisor);
     let t = fixture("short_curves");
     let mut r = renderer(&t);
     let dir = std::env::temp_dir().join(format!("lanekeep-collect-{}", std::process::id()));
@@ -182,21 +185,22 @@ fn collection_keeps_expert_frames_and_takeover_triggers_as_the_experts() {
 #[test]
 fn a_safety_classifier_replaces_the_disagreement_criterion() {
     use lanekeep_imitation::{SafetyClassifier, Trigger, drive_supervised_from, supervise::Watch};
-    use lanekeep_sim::PurePursuit;
     let t = fixture("short_straight");
     let mut r = renderer(&t);
     let cfg = SimConfig::default();
     let safety = SafetyConfig::default();
     let mut count = |classifier: Option<&SafetyClassifier>| {
         let mut triggers = Vec::new();
-        // The expert as the "policy": it never disagrees with itself.
+        // The expert as the "policy", built as the watch builds its own: it never
+        // disagrees with itself.
+        let expert = ExpertConfig::default();
         let run = drive_supervised_from(
             &t,
             &cfg,
             5,
             0.0,
             &mut r,
-            &mut PurePursuit::default(),
+            &mut expert.build(&cfg, 5),
             Watch {
                 safety: &safety,
                 criterion: if classifier.is_some() {
@@ -205,6 +209,7 @@ fn a_safety_classifier_replaces_the_disagreement_criterion() {
                     Criterion::Disagreement
                 },
                 classifier,
+                expert,
             },
             |_, _, s| {
                 triggers.extend(s.verdict.takeover);
@@ -246,8 +251,7 @@ fn a_model_that_outputs_nan_fails_the_run_instead_of_steering_straight() {
         9,
         &mut r,
         &mut PolicyDriver::new(&net),
-        &SafetyConfig::default(),
-        Criterion::Supervisor,
+        watching(&SafetyConfig::default(), Criterion::Supervisor),
         |_, _, _| Ok(true),
     )
     .unwrap_err()
@@ -269,20 +273,23 @@ fn a_model_that_outputs_nan_fails_the_run_instead_of_steering_straight() {
     assert!(err.contains("decision 0") && err.contains("NaN"), "{err}");
 }
 
-/// Calls `case` for each criterion the evaluation watches with (under the default limits)
+/// Calls `case` for each criterion the evaluation watches with (under the default limits),
+/// each expert (the human-like one, whose state a resumed run must carry, and pure pursuit)
 /// and each curved fixture, with the track and its renderer.
 fn each_watch_and_track(mut case: impl FnMut(&str, Criterion, Watch<'_>, &Track, &mut Renderer)) {
     let safety = SafetyConfig::default();
     for criterion in [Criterion::Supervisor, Criterion::Disagreement] {
-        let watch = Watch {
-            safety: &safety,
-            criterion,
-            classifier: None,
-        };
-        for name in ["short_curves", "short_sharp"] {
-            let t = fixture(name);
-            let mut r = renderer(&t);
-            case(name, criterion, watch, &t, &mut r);
+        for expert in [ExpertConfig::default(), ExpertConfig::pure_pursuit()] {
+            let watch = Watch {
+                expert,
+                ..watching(&safety, criterion)
+            };
+            for name in ["short_curves", "short_sharp"] {
+                let t = fixture(name);
+                let mut r = renderer(&t);
+                let case_name = format!("{name} {:?}", expert.kind);
+                case(&case_name, criterion, watch, &t, &mut r);
+            }
         }
     }
 }
@@ -296,14 +303,17 @@ fn a_watched_run_is_the_supervised_run_wherever_the_rule_never_takes_over() {
     each_watch_and_track(|name, criterion, watch, t, r| {
         // The expert at the wheel: the rule never acts.
         let supervised = |driver: &mut dyn Driver, r: &mut Renderer| {
-            drive_supervised(t, &cfg, 4, r, driver, watch.safety, criterion, |_, _, _| {
-                Ok(true)
-            })
-            .unwrap()
+            drive_supervised(t, &cfg, 4, r, driver, watch, |_, _, _| Ok(true)).unwrap()
         };
-        let (watched, first) =
-            drive_watched(t, &cfg, 4, r, &mut PurePursuit::default(), watch).unwrap();
-        let full = supervised(&mut PurePursuit::default(), r);
+        // A driver the rule never acts on: under the supervisor, pure pursuit (the
+        // human-like expert's own wander can near a line); under the disagreement rule,
+        // the watch's own expert, built alike.
+        let expert = || match criterion {
+            Criterion::Supervisor => ExpertConfig::pure_pursuit().build(&cfg, 4),
+            _ => watch.expert.build(&cfg, 4),
+        };
+        let (watched, first) = drive_watched(t, &cfg, 4, r, &mut expert(), watch).unwrap();
+        let full = supervised(&mut expert(), r);
         assert!(first.is_none(), "{name} {criterion:?}");
         assert_eq!(full.takeovers, 0, "{name} {criterion:?}");
         assert!(watched.finished, "{name}: {:?}", watched.end);
@@ -374,17 +384,8 @@ fn a_supervised_run_resumed_at_its_first_takeover_is_the_run_from_the_start() {
             };
             let k = usize::try_from(first.decision()).unwrap();
             let (mut all, mut resumed_calls) = (Calls::new(), Calls::new());
-            let full = drive_supervised(
-                t,
-                &cfg,
-                7,
-                r,
-                &mut policy(),
-                watch.safety,
-                criterion,
-                log(&mut all),
-            )
-            .unwrap();
+            let full =
+                drive_supervised(t, &cfg, 7, r, &mut policy(), watch, log(&mut all)).unwrap();
             let resumed = resume_supervised(
                 t,
                 &cfg,

@@ -7,7 +7,7 @@ use std::sync::{Arc, OnceLock};
 
 use lanekeep_imitation::{camera_pose, renderers::with_renderer};
 use lanekeep_render::{Backend, CameraConfig, Image};
-use lanekeep_sim::{Driver, EndReason, PurePursuit, SimConfig, Simulation};
+use lanekeep_sim::{Driver, EndReason, Expert, ExpertConfig, SimConfig, Simulation};
 use lanekeep_track::Track;
 
 use crate::error::{BindingError, Result};
@@ -41,8 +41,9 @@ pub struct Setup {
     pub camera: CameraConfig,
     /// Graphics backend.
     pub backend: Backend,
-    /// Pure-pursuit look-ahead of the expert, metres (`lanekeep drive --lookahead`).
-    pub lookahead_m: f64,
+    /// The expert of `info["expert_action"]`: `lanekeep drive`'s default, the human-like
+    /// joystick driver with a 6 m look-ahead (each episode's built from its seed).
+    pub expert: ExpertConfig,
 }
 
 impl Setup {
@@ -75,7 +76,7 @@ impl Setup {
             sim,
             camera,
             backend,
-            lookahead_m: 6.0,
+            expert: ExpertConfig::default(),
         })
     }
 
@@ -142,7 +143,7 @@ pub struct Step {
 pub struct Episode {
     setup: Setup,
     sim: Simulation<'static>,
-    expert: PurePursuit,
+    expert: Expert,
     seed: u64,
     expert_action: f64,
 }
@@ -152,8 +153,7 @@ impl Episode {
     /// gives the run whose seed (in its `runs.json`) is `seed`.
     pub fn start(setup: &Setup, seed: u64) -> Result<(Self, Image, Info)> {
         let sim = Simulation::new_shared(Arc::clone(&setup.track), &setup.sim, seed)?;
-        let mut expert = PurePursuit::new(setup.lookahead_m, 0.1);
-        expert.reset();
+        let expert = setup.expert.build(&setup.sim, seed);
         let mut ep = Self {
             setup: setup.clone(),
             sim,

@@ -57,6 +57,7 @@ pub(super) fn ensure_base(ctx: &Ctx<'_>) -> Result<BaseState> {
             Coverage::Lap => RecordPlan::lap_stride(&bt.track, &cfg.sim, cfg.base.samples),
             Coverage::Start => 1.0,
         },
+        expert: cfg.expert,
     };
     with_renderer(&bt.track, &cfg.camera, cfg.backend, |r| {
         record_expert(&bt.track, &cfg.sim, r, &mut writer, &plan, |n| {

@@ -15,7 +15,7 @@
 
 use lanekeep_policy::{EpochPool, PilotNet};
 use lanekeep_seed as seed;
-use lanekeep_sim::{Driver, Mixture, PurePursuit};
+use lanekeep_sim::{Driver, Expert, Mixture};
 
 use super::config::{Algorithm, ExperimentConfig};
 use super::results::{Phase, RunResult};
@@ -154,6 +154,7 @@ pub fn collect(
         safety: &cfg.safety,
         criterion: cfg.collection.safety.criterion(),
         classifier,
+        expert: cfg.expert,
     };
     let what = match algorithm {
         Some(a) => format!("{} iteration {iteration}: collection", a.as_str()),
@@ -220,8 +221,10 @@ pub fn collect(
         };
         with_renderer(&nt.track, &cfg.camera, cfg.backend, |r| {
             if dagger {
+                // The mixture's expert is the supervisor's: built alike from the run's
+                // seed and asked at every decision, it gives the same commands.
                 let mix = Mixture::new(
-                    PurePursuit::default(),
+                    cfg.expert.build(&cfg.sim, run_seed),
                     PolicyDriver::new(net),
                     beta,
                     seed::stream(run_seed, "mixture"),
@@ -305,7 +308,7 @@ fn collect_mixture(
     nt: &NamedTrack,
     run_seed: u64,
     renderer: &mut lanekeep_render::Renderer,
-    mut driver: Perturbed<Mixture<PurePursuit, PolicyDriver<'_>>>,
+    mut driver: Perturbed<Mixture<Expert, PolicyDriver<'_>>>,
     watch: Watch<'_>,
     plan: &CollectPlan,
     stride: u64,

@@ -25,6 +25,7 @@
 //! [rehearsal]   capacity 23
 //! [dagger]      beta_decay 0.5 (beta_i = beta_decay^i: expert share of iteration i)
 //! [safety]      the takeover rule (see `safety`)
+//! [expert]      kind = "human" (the joystick driver, lanekeep_sim::Human) | "pure_pursuit"
 //! [sim] [camera] backend = "auto"
 //! ```
 
@@ -34,7 +35,7 @@ use lanekeep_policy::{
     DEFAULT_CAPACITY, DEFAULT_FISHER_SAMPLES, DEFAULT_LAMBDA, FisherKind, TrainConfig,
 };
 use lanekeep_render::{Backend, CameraConfig};
-use lanekeep_sim::SimConfig;
+use lanekeep_sim::{ExpertConfig, SimConfig};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ImitationError, Result};
@@ -410,6 +411,12 @@ pub struct ExperimentConfig {
     /// The expert's takeover rule.
     #[serde(default)]
     pub safety: SafetyConfig,
+    /// The expert who takes over and labels the data: the human-like joystick driver by
+    /// default, or the bare pure-pursuit controller (a saved config without this section
+    /// was written before the human model and reads as pure pursuit, see
+    /// [`Self::load_saved`]).
+    #[serde(default)]
+    pub expert: ExpertConfig,
     /// Simulator.
     #[serde(default)]
     pub sim: SimConfig,
@@ -485,13 +492,17 @@ impl ExperimentConfig {
 
     /// Loads the config an experiment folder saved beside its results
     /// ([`ExperimentDir::config`](super::ExperimentDir::config)), as [`Self::load`] does a
-    /// user's, except that the fields the experiment derives are dropped, not refused:
-    /// earlier lanekeeps wrote a `[train] seed` there that they never read.
+    /// user's, except that the fields the experiment derives are dropped, not refused
+    /// (earlier lanekeeps wrote a `[train] seed` there that they never read), and a config
+    /// saved before the human expert existed reads as the pure-pursuit expert it ran with.
     pub fn load_saved(path: &Path) -> Result<Self> {
         let text = crate::fsutil::read_text(path, crate::fsutil::MAX_CONFIG_BYTES)?;
         let dir = path.parent().unwrap_or(Path::new("."));
         let mut table = toml::from_str::<toml::Table>(&text).ok();
-        let dropped = table.as_mut().is_some_and(super::validate::drop_derived);
+        // Both run (`|`, not `||`): a folder may need either or both.
+        let dropped = table
+            .as_mut()
+            .is_some_and(|t| super::validate::drop_derived(t) | super::validate::fill_legacy(t));
         let text = match table {
             Some(t) if dropped => toml::to_string(&t).map_err(|e| ImitationError::Parse {
                 path: path.to_path_buf(),
@@ -515,6 +526,21 @@ impl ExperimentConfig {
         })?;
         let dir = repo.join("assets/experiments");
         Self::from_toml_str(text, &dir.join(format!("{name}.toml")), &dir)
+    }
+
+    /// The `clean` variant of this experiment: the task as lanekeep had it before the
+    /// human-like expert and the steering lag (the bare pure-pursuit expert, wheels that
+    /// head for the command at once), so that every figure taken then can be rerun.
+    pub fn clean(mut self) -> Self {
+        self.expert = ExpertConfig {
+            kind: lanekeep_sim::ExpertKind::PurePursuit,
+            ..self.expert
+        };
+        self.sim.vehicle.steer_lag_s = 0.0;
+        if !self.name.ends_with("-clean") {
+            self.name.push_str("-clean");
+        }
+        self
     }
 
     /// Training tracks, the test track, then the extra evaluation tracks.

@@ -66,6 +66,7 @@ pub(super) fn check_identity(dir: &Path, cfg: &ExperimentConfig) -> Result<()> {
     }
     let mut saved: Identity = read_json(&path)?;
     super::validate::drop_derived_json(&mut saved.config);
+    super::validate::fill_legacy_json(&mut saved.config);
     let now = Identity::of(cfg);
     if saved.version != now.version {
         return Err(ImitationError::Refused {

@@ -90,6 +90,33 @@ pub(crate) fn drop_derived_json(config: &mut serde_json::Value) {
     }
 }
 
+/// Gives the config `table` an experiment folder saved the settings it was run with where
+/// it predates them: a config saved without an `[expert]` section was driven by the bare
+/// pure-pursuit expert, lanekeep's only one then (the default is now the human model).
+/// Says whether anything was added.
+pub(crate) fn fill_legacy(table: &mut toml::Table) -> bool {
+    if table.contains_key("expert") {
+        return false;
+    }
+    let mut expert = toml::Table::new();
+    expert.insert("kind".into(), toml::Value::String("pure_pursuit".into()));
+    table.insert("expert".into(), toml::Value::Table(expert));
+    true
+}
+
+/// [`fill_legacy`] for the config inside a folder's identity (JSON).
+pub(crate) fn fill_legacy_json(config: &mut serde_json::Value) {
+    if let Some(o) = config.as_object_mut()
+        && !o.contains_key("expert")
+    {
+        o.insert(
+            "expert".into(),
+            serde_json::to_value(lanekeep_sim::ExpertConfig::pure_pursuit())
+                .unwrap_or(serde_json::Value::Null),
+        );
+    }
+}
+
 impl ExperimentConfig {
     /// Checks ranges and consistency; the message names the field.
     pub fn validate(&self) -> std::result::Result<(), ConfigIssue> {
@@ -241,6 +268,11 @@ impl ExperimentConfig {
                 issue(&format!("sim.{field}"), reason)
             }
             other => issue("sim", other.to_string()),
+        })?;
+        self.expert.validate().map_err(|e| match e {
+            // The expert's fields already carry their `expert.` prefix.
+            lanekeep_sim::SimError::Config { field, reason } => issue(&field, reason),
+            other => issue("expert", other.to_string()),
         })?;
         self.camera.validate().map_err(|e| match e {
             lanekeep_render::RenderError::Invalid { field, reason } => issue(&field, reason),

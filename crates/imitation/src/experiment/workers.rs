@@ -106,6 +106,7 @@ pub fn evaluate_with(
         safety: &cfg.safety,
         criterion: cfg.collection.safety.evaluation_criterion(),
         classifier: None,
+        expert: cfg.expert,
     };
     let takeovers = cfg.evaluation.takeovers;
     // Each run alone, and whether (and where: its first takeover) its supervised run must

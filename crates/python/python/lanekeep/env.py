@@ -36,7 +36,7 @@ class LaneKeepEnv(gym.Env):
     the time limit ran out. ``info``: ``progress_m``, ``distance_m`` (odometer),
     ``lateral_m`` (from the right-lane centre, positive left), ``heading_error_rad``,
     ``end`` (``None``, ``"finished"``, ``"off_road"``, ``"opposite_lane"`` or
-    ``"timeout"``), ``expert_action`` (the pure-pursuit expert's command for this
+    ``"timeout"``), ``expert_action`` (the human-like expert's command for this
     state, a float: pass it back as the action to let the expert drive, exactly),
     ``seed``, ``decision``, ``time_s`` and ``track_length_m``.
     """
