@@ -206,8 +206,11 @@ fn results(variant: usize, seed: u64, unfinished: Option<Algorithm>) -> Results 
 
 /// A sweep folder of 2 variants x 6 seeds with hand-made results; the last cell's naive
 /// run has not finished.
-fn made_sweep() -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("lanekeep-sweep-report-{}", std::process::id()));
+fn made_sweep(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!(
+        "lanekeep-sweep-report-{tag}-{}",
+        std::process::id()
+    ));
     let _ = std::fs::remove_dir_all(&dir);
     let mut cfg = ExperimentConfig::preset("tiny", &repo()).unwrap();
     cfg.iterations = 10;
@@ -273,6 +276,7 @@ fn made_sweep() -> PathBuf {
             .collect(),
         cells: cells.clone(),
         jobs,
+        report: lanekeep_sweep::ReportScope::Full,
     };
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::write(
@@ -315,7 +319,7 @@ fn claim(csv: &str, variant: &str, claim: &str) -> (f64, f64, f64, usize, String
 
 #[test]
 fn claims_get_the_verdicts_their_hand_made_results_call_for() {
-    let dir = made_sweep();
+    let dir = made_sweep("claims");
     let w = lanekeep_report::write_sweep_report(&dir).unwrap();
     assert_eq!((w.finished, w.expected), (47, 48));
     let csv = std::fs::read_to_string(dir.join("report/claims.csv")).unwrap();
@@ -388,6 +392,62 @@ fn claims_get_the_verdicts_their_hand_made_results_call_for() {
     assert!(
         summary.contains("| EWC-SD + rehearsal | `first` | 2.0 |"),
         "{summary}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A sweep with `report = "training"` (a calibration) shows the training side at
+/// iteration 1 and nothing of the test track; its T1-T4 come out as the hand-made results
+/// call for: the base model drives 100 m (below the thesis's 200-800), every MSE is 0.02
+/// (4x table 4.5's naive), naive and rehearsal fail the training tracks at iteration 1
+/// (the thesis's pattern) while SafeDAGGER does not finish them and EWC-SD does not fail.
+#[test]
+fn a_training_side_report_shows_the_calibration_targets_and_no_test_track() {
+    let dir = made_sweep("training");
+    let path = dir.join("sweep.json");
+    let mut plan: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    plan["report"] = serde_json::json!("training");
+    std::fs::write(&path, plan.to_string()).unwrap();
+    let w = lanekeep_report::write_sweep_report(&dir).unwrap();
+    assert!(
+        w.files
+            .iter()
+            .all(|f| f.starts_with("calibration") || f == "summary.md"),
+        "{:?}",
+        w.files
+    );
+    let summary = std::fs::read_to_string(dir.join("report/summary.md")).unwrap();
+    assert!(summary.contains("training side only"), "{summary}");
+    for hidden in ["test-track", "Test-track", "claim", "figure 4.1"] {
+        assert!(!summary.contains(hidden), "{hidden}: {summary}");
+    }
+    let csv = std::fs::read_to_string(dir.join("report/calibration.csv")).unwrap();
+    for row in [
+        "first,T1,train1,100,200-800,no",
+        "first,T1,train2,100,200-800,no",
+        "first,T2,naive,0.02,0.00496,no",
+        "first,T3,naive,6,most seeds,yes",
+        "first,T3,safedagger,0,most seeds,no",
+        "first,T3,ewc_sd,0,most seeds,no",
+        "first,T3,ewc_sd_rehearsal,6,most seeds,yes",
+        // The last cell's naive run has not finished: five seeds answer.
+        "flipped,T3,naive,5,most seeds,yes",
+    ] {
+        assert!(csv.lines().any(|l| l == row), "{row}:\n{csv}");
+    }
+    // One run per track: no run set to compare, so T4 cannot hold.
+    assert!(
+        csv.lines().any(|l| l.starts_with("first,T4,run sets,,")),
+        "{csv}"
+    );
+    // A full report writes the same table beside the rest.
+    plan["report"] = serde_json::json!("full");
+    std::fs::write(&path, plan.to_string()).unwrap();
+    lanekeep_report::write_sweep_report(&dir).unwrap();
+    assert_eq!(
+        std::fs::read_to_string(dir.join("report/calibration.csv")).unwrap(),
+        csv
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -6,6 +6,7 @@
 //! # config = "my-experiment.toml"  # an experiment config (relative to this file)
 //! seeds = [20180423, 1, 2]
 //! algorithms = ["safedagger", "ewc_sd", "ewc_sd_rehearsal"]   # optional
+//! report = "full"                  # or "training": the training side only (calibration)
 //!
 //! [set]                            # optional: the same overrides in every cell
 //! evaluation.runs = 3
@@ -39,8 +40,9 @@ pub const MAX_SEEDS: usize = 1000;
 pub const MAX_CELLS: usize = 10_000;
 
 /// The keys a sweep file may have at its top level.
-const TOP_LEVEL: [&str; 8] = [
+const TOP_LEVEL: [&str; 9] = [
     "name",
+    "report",
     "preset",
     "config",
     "seeds",
@@ -64,6 +66,19 @@ pub struct Axis {
     pub field: String,
     /// Its values, in the file's order.
     pub values: Vec<serde_json::Value>,
+}
+
+/// What a sweep's report shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ReportScope {
+    /// Everything: the claims, figure 4.1, the iterations, the sensitivity.
+    #[default]
+    Full,
+    /// The training side alone (the base model's training-track runs, iteration 1's
+    /// training-track runs and validation MSE), for a calibration that must not see the
+    /// test track or any later iteration: the calibration table and nothing else.
+    Training,
 }
 
 /// One setting of the swept fields: a variant of the experiment.
@@ -92,6 +107,8 @@ pub struct SweepSpec {
     pub variants: Vec<Variant>,
     /// The resolved config of every (variant, seed) cell: `configs[v][s]`.
     pub configs: Vec<Vec<ExperimentConfig>>,
+    /// What its report shows.
+    pub report: ReportScope,
 }
 
 fn invalid(path: &Path, field: impl Into<String>, reason: impl Into<String>) -> SweepError {
@@ -214,6 +231,18 @@ impl SweepSpec {
                     path,
                     "name",
                     "must be a non-empty string (at most 200 characters)",
+                ));
+            }
+        };
+        let report = match root.get("report") {
+            None => ReportScope::Full,
+            Some(toml::Value::String(s)) if s == "full" => ReportScope::Full,
+            Some(toml::Value::String(s)) if s == "training" => ReportScope::Training,
+            Some(_) => {
+                return Err(invalid(
+                    path,
+                    "report",
+                    "must be \"full\" (everything) or \"training\" (the training side only)",
                 ));
             }
         };
@@ -549,6 +578,7 @@ impl SweepSpec {
                 .map(|(label, overrides)| Variant { label, overrides })
                 .collect(),
             configs,
+            report,
         })
     }
 }

@@ -21,7 +21,7 @@ pub mod slurm;
 pub mod status;
 
 pub use error::{Result, SweepError};
-pub use file::{Axis, SweepSpec, Variant};
+pub use file::{Axis, ReportScope, SweepSpec, Variant};
 pub use job::run_job;
 pub use local::{LocalEvent, LocalOutcome, run_local};
 pub use plan::{BaseGroup, Cell, Job, JobKind, Plan};

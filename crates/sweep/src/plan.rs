@@ -107,6 +107,9 @@ pub struct Plan {
     pub bases: Vec<BaseGroup>,
     /// Every job: the base jobs first.
     pub jobs: Vec<Job>,
+    /// What the report shows (plans written before it existed: everything).
+    #[serde(default)]
+    pub report: crate::file::ReportScope,
 }
 
 /// `DIR/sweep.json`.
@@ -201,6 +204,7 @@ impl Plan {
             cells,
             bases,
             jobs,
+            report: spec.report,
         }
     }
 

@@ -213,6 +213,21 @@ fn bad_sweep_files_are_refused_naming_the_file_and_the_field() {
     );
     refused("noseeds", "preset = \"tiny\"\n", "seeds", "missing");
     refused(
+        "report",
+        "preset = \"tiny\"\nseeds = [1]\nreport = \"test\"\n",
+        "report",
+        "\"training\"",
+    );
+    let training = parse("training", &format!("{ok}report = \"training\"\n")).unwrap();
+    assert_eq!(
+        Plan::new(&training).report,
+        lanekeep_sweep::ReportScope::Training
+    );
+    assert_eq!(
+        Plan::new(&parse("full", ok).unwrap()).report,
+        lanekeep_sweep::ReportScope::Full
+    );
+    refused(
         "emptyseeds",
         "preset = \"tiny\"\nseeds = []\n",
         "seeds",

@@ -2,6 +2,9 @@
 //!
 //! - `summary.md`: what finished and what is missing, the thesis's claims with verdicts,
 //!   the iterations each algorithm needs, figure 4.1 over seeds, the best variants;
+//! - `calibration.{md,csv}`: the training side at iteration 1 against the thesis's (all a
+//!   sweep with `report = "training"` shows, so that a calibration never sees the test
+//!   track or a later iteration);
 //! - `claims.{md,csv}`, `iterations.{md,csv}`, `completion.{md,csv}` and
 //!   `completion-vNN.{png,svg}` (one figure per variant), `sensitivity-<field>.{md,csv,png,svg}`
 //!   per swept axis, `cells.csv` (one row per cell and algorithm).
@@ -11,6 +14,7 @@
 //! 95 % percentile-bootstrap intervals over seeds ([`crate::stats`]); comparisons between
 //! two algorithms pair the cells of one seed.
 
+mod calibration;
 mod claims;
 mod outcome;
 mod sections;
@@ -23,6 +27,7 @@ use lanekeep_sweep::Plan;
 use crate::error::Result;
 use crate::figures::{Panel, Series, write_chart};
 use crate::fsutil::write_atomic;
+use calibration::calibration_section;
 use claims::claims_section;
 use outcome::collect;
 use sections::{best_section, completion_over_seeds, iterations_section, sensitivity};
@@ -58,6 +63,18 @@ pub fn write_sweep_report(dir: &Path) -> Result<SweepWritten> {
         w.files.push(name);
         Ok(())
     };
+
+    let (cal_md, cal_csv) = calibration_section(&plan, &all);
+    put("calibration.md".into(), cal_md.as_bytes(), &mut w)?;
+    put("calibration.csv".into(), cal_csv.as_bytes(), &mut w)?;
+    let head = summary_head(&plan, &w, missing);
+    if plan.report == lanekeep_sweep::ReportScope::Training {
+        let s = format!(
+            "{head}This sweep reports the training side only (`report = \"training\"`):              the test track and the iterations after the first are not shown.\n\n{cal_md}"
+        );
+        put("summary.md".into(), s.as_bytes(), &mut w)?;
+        return Ok(w);
+    }
 
     let (claims_md, claims_csv) = claims_section(&plan, &all);
     put("claims.md".into(), claims_md.as_bytes(), &mut w)?;
@@ -257,6 +274,25 @@ pub fn write_sweep_report(dir: &Path) -> Result<SweepWritten> {
     }
     put("cells.csv".into(), cells.as_bytes(), &mut w)?;
 
+    let mut s = head;
+    s.push_str(&claims_md);
+    s.push_str(&it_md);
+    s.push_str(&comp_md);
+    for (label, name) in &figures {
+        s.push_str(&format!(
+            "![Test-track completion over seeds, {label}]({name})\n\n"
+        ));
+    }
+    s.push_str(&sens_md);
+    s.push_str(&best_section(&plan, &all));
+    s.push_str("The training side at iteration 1 against the thesis's (calibration targets T1-T4): `calibration.md`.\n\n");
+    s.push_str("Per cell: `cells.csv`; each cell is an experiment folder with its own report (`lanekeep report CELL`).\n");
+    put("summary.md".into(), s.as_bytes(), &mut w)?;
+    Ok(w)
+}
+
+/// The summary's opening: what the sweep is and how much of it has finished.
+fn summary_head(plan: &Plan, w: &SweepWritten, missing: usize) -> String {
     let mut s = format!(
         "# Sweep `{}`\n\n{} variant(s) x {} seed(s) ({}) = {} cells; algorithms: {}.\n\n",
         plan.name,
@@ -286,17 +322,5 @@ pub fn write_sweep_report(dir: &Path) -> Result<SweepWritten> {
             w.finished, w.expected
         ));
     }
-    s.push_str(&claims_md);
-    s.push_str(&it_md);
-    s.push_str(&comp_md);
-    for (label, name) in &figures {
-        s.push_str(&format!(
-            "![Test-track completion over seeds, {label}]({name})\n\n"
-        ));
-    }
-    s.push_str(&sens_md);
-    s.push_str(&best_section(&plan, &all));
-    s.push_str("Per cell: `cells.csv`; each cell is an experiment folder with its own report (`lanekeep report CELL`).\n");
-    put("summary.md".into(), s.as_bytes(), &mut w)?;
-    Ok(w)
+    s
 }

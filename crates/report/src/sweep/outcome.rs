@@ -4,7 +4,9 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use lanekeep_imitation::experiment::{Algorithm, ExperimentDir, IterationResult, Results};
+use lanekeep_imitation::experiment::{
+    Algorithm, ExperimentDir, IterationResult, Results, RunResult,
+};
 use lanekeep_sweep::Plan;
 
 use crate::error::Result;
@@ -35,6 +37,9 @@ pub(super) struct Outcome {
     pub(super) base_validation_mse: f64,
     /// The algorithm's iterations.
     pub(super) iterations: Vec<IterationResult>,
+    /// Its evaluation runs on the training tracks at the base model (iteration 0) and
+    /// iteration 1: all the calibration reads of the runs.
+    pub(super) early_train_runs: Vec<RunResult>,
 }
 
 impl Outcome {
@@ -120,6 +125,9 @@ pub(super) fn outcome(
             .iter()
             .filter(|x| x.algorithm == a)
             .cloned()
+            .collect(),
+        early_train_runs: (0..=last.min(1))
+            .flat_map(|i| runs(i).filter(|x| !x.test_track).cloned())
             .collect(),
     }
 }
