@@ -44,6 +44,17 @@ fn bits(r: &RunRecord) -> Vec<u64> {
         .collect()
 }
 
+/// Asserts that run `r` (named `what`) finished with the car's centre always within
+/// `lateral_m` of the lane centre.
+fn finished_within(r: &RunRecord, lateral_m: f64, what: &str) {
+    assert!(r.finished, "{what}: {:?} at s = {}", r.end, r.end_s);
+    assert!(
+        r.max_abs_lateral_m < lateral_m,
+        "{what}: {}",
+        r.max_abs_lateral_m
+    );
+}
+
 #[test]
 fn same_seed_is_bit_identical_and_another_seed_differs() {
     let t = fixture("short_curves");
@@ -301,16 +312,7 @@ fn expert_finishes_the_thesis_tracks_in_every_run() {
         let t = Track::load(repo().join(format!("tracks/{name}.toml"))).unwrap();
         for run in 1..=3 {
             let r = expert_run(&t, &cfg, seed::run_seed(seed::THESIS_SEED, name, run));
-            assert!(
-                r.finished,
-                "{name} run {run}: {:?} at s = {}",
-                r.end, r.end_s
-            );
-            assert!(
-                r.max_abs_lateral_m < 0.5,
-                "{name} run {run}: {}",
-                r.max_abs_lateral_m
-            );
+            finished_within(&r, 0.5, &format!("{name} run {run}"));
             // Distance driven is within 1 % of the route (the car cuts or widens curves a
             // little, as a human would).
             assert!((r.distance_m - t.length()).abs() < 0.01 * t.length());
@@ -378,16 +380,7 @@ fn the_human_expert_finishes_every_shipped_track_in_every_run() {
         for run in 1..=5 {
             let run_seed = seed::run_seed(seed::THESIS_SEED, name, run);
             let r = human_run(&t, &cfg, run_seed);
-            assert!(
-                r.finished,
-                "{name} run {run}: {:?} at s = {}",
-                r.end, r.end_s
-            );
-            assert!(
-                r.max_abs_lateral_m < 0.85,
-                "{name} run {run}: {}",
-                r.max_abs_lateral_m
-            );
+            finished_within(&r, 0.85, &format!("{name} run {run}"));
             let pp = expert_run(&t, &cfg, run_seed);
             assert!(
                 r.mean_abs_lateral_m > pp.mean_abs_lateral_m,
