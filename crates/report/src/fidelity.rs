@@ -1,7 +1,7 @@
 //! `report/fidelity.md`: an experiment read against the thesis's own tables, algorithm by
 //! algorithm: the first iteration with every run finished, test-track completion per
 //! iteration, where the test runs failed, the MSEs and the samples, side by side, with the
-//! settings that decide the comparison (tracks, supervisor, Fisher kind) stated.
+//! settings that decide the comparison (tracks, expert, supervisor, Fisher kind) stated.
 
 use std::fmt::Write as _;
 
@@ -66,6 +66,17 @@ fn settings(r: &Results, cfg: Option<&ExperimentConfig>) -> String {
             "SafeDAgger's learned safety classifier, not the thesis's human".into()
         }
     };
+    let kind = serde_json::to_value(c.expert.kind).ok();
+    let expert = match kind.as_ref().and_then(|v| v.as_str()) {
+        Some("human") => {
+            let h = &c.expert.human;
+            format!(
+                "the human-like joystick driver (reaction {} s, arm lag {} s, correction gain                  {}, remnant {} of full lock, a line wandering {} m inside the lane) on pure                  pursuit, the thesis's person at a joystick",
+                h.reaction_s, h.neuromuscular_s, h.gain, h.remnant_sd, h.wander_sd_m
+            )
+        }
+        _ => "the bare pure-pursuit controller (noise-free labels, not the thesis's human)".into(),
+    };
     let fisher = match serde_json::to_value(c.ewc.fisher)
         .ok()
         .as_ref()
@@ -83,6 +94,8 @@ fn settings(r: &Results, cfg: Option<&ExperimentConfig>) -> String {
         s,
         "Settings that decide the comparison:\n\n\
          - Tracks: {} (test: `{}`).\n\
+         - The expert who drives the takeovers and labels the data: {expert}; steering \
+         actuator lag {} s.\n\
          - Who takes over while collecting: {safety}.\n\
          - EWC: lambda {} with the {fisher} Fisher from {} held-out examples per task. The \
          thesis does not say which Fisher it used; with lambda fixed, the kind sets how stiff \
@@ -96,6 +109,7 @@ fn settings(r: &Results, cfg: Option<&ExperimentConfig>) -> String {
             .collect::<Vec<_>>()
             .join(", "),
         c.tracks.test.display(),
+        c.sim.vehicle.steer_lag_s,
         c.ewc.lambda,
         c.ewc.fisher_samples,
         c.base.samples,

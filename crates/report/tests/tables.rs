@@ -333,4 +333,18 @@ fn the_fidelity_report_puts_the_thesis_beside_the_experiment() {
     // Naive is in the list but ran nothing: its thesis rows are there, ours N/A.
     assert!(md.contains("## Naive (thesis table 4.1)"));
     assert!(md.contains("config.toml could not be read"));
+    // With its config, the report says who the expert was: the human-like driver of the
+    // presets, or pure pursuit in the clean variant.
+    let tiny = lanekeep_imitation::experiment::ExperimentConfig::preset(
+        "tiny",
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."),
+    )
+    .unwrap();
+    let md = lanekeep_report::fidelity::fidelity_md(&r, Some(&tiny));
+    assert!(
+        md.contains("the human-like joystick driver (reaction 0.15 s"),
+        "{md}"
+    );
+    let md = lanekeep_report::fidelity::fidelity_md(&r, Some(&tiny.clean()));
+    assert!(md.contains("the bare pure-pursuit controller"), "{md}");
 }

@@ -229,7 +229,11 @@ pub(super) fn calibration_section(
             let mse_ok = ratio.is_finite() && (1.0 / MSE_FACTOR..=MSE_FACTOR).contains(&ratio);
             if reference.is_some() {
                 t2 &= mse_ok;
-                t2_text.push(format!("{ratio:.2}x"));
+                t2_text.push(if ratio.is_finite() {
+                    format!("{ratio:.2}x")
+                } else {
+                    "N/A".into()
+                });
                 row(
                     "T2",
                     a.as_str(),

@@ -70,7 +70,7 @@ pub fn write_sweep_report(dir: &Path) -> Result<SweepWritten> {
     let head = summary_head(&plan, &w, missing);
     if plan.report == lanekeep_sweep::ReportScope::Training {
         let s = format!(
-            "{head}This sweep reports the training side only (`report = \"training\"`):              the test track and the iterations after the first are not shown.\n\n{cal_md}"
+            "{head}This sweep reports the training side only (`report = \"training\"`): the test track and the iterations after the first are not shown.\n\n{cal_md}"
         );
         put("summary.md".into(), s.as_bytes(), &mut w)?;
         return Ok(w);
