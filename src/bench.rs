@@ -171,6 +171,14 @@ pub struct RenderBenchArgs {
     /// pixels), to measure one against the other.
     #[arg(long, value_enum, default_value_t = ShadingArg::Uniform)]
     pub shading: ShadingArg,
+    /// The world rendered: the varied one (the default of every experiment) or the clean
+    /// one, to measure one against the other.
+    #[arg(long, value_enum, default_value_t = crate::render_cmd::WorldArg::Varied)]
+    pub world: crate::render_cmd::WorldArg,
+    /// Also measure this world, alternately with `--world` repeat by repeat in the same
+    /// process, and report the paired ratios (the side-by-side comparison of two worlds).
+    #[arg(long, value_enum)]
+    pub against: Option<crate::render_cmd::WorldArg>,
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
@@ -202,6 +210,16 @@ impl CameraConfigDefaults {
     const FAR_M: f64 = 300.0;
 }
 
+/// One world's figures in `bench render`.
+#[derive(Serialize)]
+struct WorldBench {
+    world: crate::render_cmd::WorldArg,
+    triangles: usize,
+    input_single_fps: f64,
+    input_batched_fps: f64,
+    full_frame_fps: f64,
+}
+
 #[derive(Serialize)]
 struct RenderBench {
     adapter: String,
@@ -209,25 +227,36 @@ struct RenderBench {
     /// The fragment entry point the renderer ran (`fs_main` or `fs_reference`), so the
     /// report shows what was drawn, not only what was asked for.
     fragment_entry_point: &'static str,
-    triangles: usize,
     repeats: usize,
-    input_single_fps: f64,
-    input_batched_fps: f64,
     batch: usize,
-    full_frame_fps: f64,
+    #[serde(flatten)]
+    measured: WorldBench,
+    /// With `--against`: the other world, measured repeat by repeat alternately with the
+    /// first in the same process, and the medians of the paired ratios (first / other).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    against: Option<WorldBench>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    paired_ratio: Option<[f64; 3]>,
 }
 
 /// `lanekeep bench render`.
 pub fn render(args: &RenderBenchArgs) -> Result<()> {
-    use lanekeep_render::{CameraConfig, CameraPose, Renderer, SceneConfig};
+    use lanekeep_render::{CameraConfig, CameraPose, Renderer};
     let track = lanekeep_track::Track::load(&args.track)?;
     let cam = CameraConfig {
         supersample: args.supersample,
         far_m: args.far,
         ..CameraConfig::default()
     };
-    let mut r = Renderer::new(&track, &cam, &SceneConfig::default(), args.backend.into())?;
-    r.set_shading(args.shading.into());
+    let make = |world: crate::render_cmd::WorldArg| -> Result<Renderer> {
+        let mut r = Renderer::new(&track, &cam, &world.scene(), args.backend.into())?;
+        r.set_shading(args.shading.into());
+        Ok(r)
+    };
+    let mut renderers = vec![(args.world, make(args.world)?)];
+    if let Some(other) = args.against {
+        renderers.push((other, make(other)?));
+    }
     let n = args.frames.max(args.batch.max(1));
     // Poses spread along the route, as a drive would visit them.
     let poses: Vec<CameraPose> = (0..n)
@@ -237,70 +266,105 @@ pub fn render(args: &RenderBenchArgs) -> Result<()> {
             CameraPose::on_car(&cam, x, y, track.point_at(s).heading)
         })
         .collect();
-    r.render_input(&poses[0])?; // warm-up: pipeline and target creation
-    let time = |f: &mut dyn FnMut() -> Result<()>| -> Result<f64> {
-        let mut v = Vec::new();
-        for _ in 0..args.repeat.max(1) {
-            let t0 = Instant::now();
-            f()?;
-            v.push(n as f64 / t0.elapsed().as_secs_f64());
-        }
-        Ok(median(v))
-    };
-    let single = time(&mut || {
-        for p in &poses {
-            r.render_input(p)?;
-        }
-        Ok(())
-    })?;
     let batch = args.batch.max(1);
-    r.render_inputs(&poses[..batch])?;
-    let batched = time(&mut || {
-        for chunk in poses.chunks(batch) {
-            r.render_inputs(chunk)?;
+    for (_, r) in &mut renderers {
+        // Warm-up: pipeline and target creation.
+        r.render_input(&poses[0])?;
+        r.render_inputs(&poses[..batch])?;
+        r.render_frame(&poses[0])?;
+    }
+    // Frames a second of each measurement, per renderer and repeat; the renderers take
+    // turns within every repeat, so that both see the same machine, first one then the
+    // other leading (the one measured first came out about 6 % faster, same world or not).
+    let mut fps = vec![[Vec::new(), Vec::new(), Vec::new()]; renderers.len()];
+    for rep in 0..args.repeat.max(1) {
+        let mut order: Vec<usize> = (0..renderers.len()).collect();
+        if rep % 2 == 1 {
+            order.reverse();
         }
-        Ok(())
-    })?;
-    r.render_frame(&poses[0])?;
-    let full = time(&mut || {
-        for p in &poses {
-            r.render_frame(p)?;
+        for k in order {
+            let r = &mut renderers[k].1;
+            let t0 = Instant::now();
+            for p in &poses {
+                r.render_input(p)?;
+            }
+            fps[k][0].push(n as f64 / t0.elapsed().as_secs_f64());
+            let t0 = Instant::now();
+            for chunk in poses.chunks(batch) {
+                r.render_inputs(chunk)?;
+            }
+            fps[k][1].push(n as f64 / t0.elapsed().as_secs_f64());
+            let t0 = Instant::now();
+            for p in &poses {
+                r.render_frame(p)?;
+            }
+            fps[k][2].push(n as f64 / t0.elapsed().as_secs_f64());
         }
-        Ok(())
-    })?;
+    }
+    let figures = |k: usize| {
+        let (world, r) = &renderers[k];
+        WorldBench {
+            world: *world,
+            triangles: r.triangles(),
+            input_single_fps: median(fps[k][0].clone()),
+            input_batched_fps: median(fps[k][1].clone()),
+            full_frame_fps: median(fps[k][2].clone()),
+        }
+    };
+    let paired = (renderers.len() > 1).then(|| {
+        [0, 1, 2].map(|m| {
+            median(
+                fps[0][m]
+                    .iter()
+                    .zip(&fps[1][m])
+                    .map(|(a, b)| a / b)
+                    .collect(),
+            )
+        })
+    });
     let report = RenderBench {
-        adapter: r.adapter().to_string(),
+        adapter: renderers[0].1.adapter().to_string(),
         shading: args.shading,
-        fragment_entry_point: r.fragment_entry_point().unwrap_or("none"),
-        triangles: r.triangles(),
+        fragment_entry_point: renderers[0].1.fragment_entry_point().unwrap_or("none"),
         repeats: args.repeat.max(1),
-        input_single_fps: single,
-        input_batched_fps: batched,
         batch,
-        full_frame_fps: full,
+        measured: figures(0),
+        against: (renderers.len() > 1).then(|| figures(1)),
+        paired_ratio: paired,
     };
     if args.json {
         return crate::output::print_out(&format!("{}\n", serde_json::to_string_pretty(&report)?));
     }
-    crate::output::print_out(&format!(
-        "adapter: {}\nshading: {:?} ({})\nscene: {} triangles; medians of {} repeats of {n} frames\n\
-         model input {}x{} (direct, {}x supersampled), one per submission: {:>7.0} frames/s\n\
-         model input, {batch} cameras per submission:                  {:>7.0} frames/s\n\
-         full frame {}x{}:                                          {:>7.0} frames/s\n",
-        report.adapter,
-        report.shading,
-        report.fragment_entry_point,
-        report.triangles,
-        report.repeats,
-        cam.input_width,
-        cam.input_height,
-        cam.supersample,
-        single,
-        batched,
-        cam.width,
-        cam.height,
-        full
-    ))
+    let mut text = format!(
+        "adapter: {}\nshading: {:?} ({})\nmedians of {} repeats of {n} frames\n",
+        report.adapter, report.shading, report.fragment_entry_point, report.repeats,
+    );
+    for w in std::iter::once(&report.measured).chain(report.against.as_ref()) {
+        text.push_str(&format!(
+            "world {:?}: {} triangles\n\
+             \x20 model input {}x{} (direct, {}x supersampled), one per submission: {:>7.0} frames/s\n\
+             \x20 model input, {batch} cameras per submission:                  {:>7.0} frames/s\n\
+             \x20 full frame {}x{}:                                          {:>7.0} frames/s\n",
+            w.world,
+            w.triangles,
+            cam.input_width,
+            cam.input_height,
+            cam.supersample,
+            w.input_single_fps,
+            w.input_batched_fps,
+            cam.width,
+            cam.height,
+            w.full_frame_fps,
+        ));
+    }
+    if let (Some(o), Some(p)) = (&report.against, report.paired_ratio) {
+        text.push_str(&format!(
+            "{:?} / {:?}, medians of the paired ratios: {:.3} one per submission, {:.3} batched, \
+             {:.3} full frames\n",
+            report.measured.world, o.world, p[0], p[1], p[2]
+        ));
+    }
+    crate::output::print_out(&text)
 }
 
 /// Arguments of `lanekeep bench policy`.
@@ -668,7 +732,14 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
     };
     let cfg = SimConfig::default();
     let cam = lanekeep_render::CameraConfig::default();
+    // The experiments' world, as a drive in them sees it.
+    let world = lanekeep_render::SceneConfig::default();
     let backend = lanekeep_render::Backend::Auto;
+    let sight = lanekeep_imitation::renderers::Sight {
+        camera: &cam,
+        world: &world,
+        backend,
+    };
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads)
         .build()?;
@@ -690,7 +761,7 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
             args.runs,
             1,
             seed::THESIS_SEED,
-            Some((&cam, backend)),
+            Some(sight),
             &|_, _| {},
             |job, renderer| {
                 let renderer = renderer.expect("the camera is on");
@@ -746,8 +817,7 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
         lanekeep_imitation::lockstep::drive_lockstep(
             &runs,
             &cfg,
-            &cam,
-            backend,
+            sight,
             &net,
             deciders,
             &|_, _| {},
@@ -755,7 +825,7 @@ pub fn closed_loop(args: &LoopBenchArgs) -> Result<()> {
         Ok(t0.elapsed().as_secs_f64())
     };
     let (adapter, measured, measured_batched) = pool.install(|| -> Result<_> {
-        let adapter = adapter_name(&tracks[0].track, &cam, backend)?;
+        let adapter = adapter_name(&tracks[0].track, sight)?;
         // Warm up: every worker makes its renderers once.
         round()?;
         batched()?;

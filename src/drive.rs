@@ -7,11 +7,12 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
+use lanekeep_imitation::renderers::Sight;
 use lanekeep_imitation::{
     PolicyDriver, SafetyConfig, Watch, camera_pose, drive_supervised, drive_with_camera, run_round,
 };
 use lanekeep_policy::{PilotNet, load_checkpoint};
-use lanekeep_render::{CameraConfig, Renderer};
+use lanekeep_render::{CameraConfig, Renderer, SceneConfig};
 use lanekeep_report::{MapOptions, MapPath, write_atomic, write_map};
 use lanekeep_sim::{
     Driver, EndReason, ExpertConfig, ExpertKind, RunRecord, SimConfig, run_episode,
@@ -55,6 +56,9 @@ pub struct DriveArgs {
     /// Graphics backend for --frames.
     #[arg(long, value_enum, default_value_t = crate::render_cmd::BackendArg::Auto)]
     pub backend: crate::render_cmd::BackendArg,
+    /// The world the camera sees (the policy and --frames).
+    #[arg(long, value_enum, default_value_t = crate::render_cmd::WorldArg::Varied)]
+    pub world: crate::render_cmd::WorldArg,
     /// Camera config for the policy and --frames (TOML: height_m, forward_m, pitch_deg, fov_y_deg, width, height,
     /// supersample, ...); the defaults otherwise.
     #[arg(long)]
@@ -154,6 +158,8 @@ struct Resolved<'a> {
     /// Graphics backend asked for when the camera is on: GL llvmpipe and Vulkan lavapipe
     /// round a few pixels differently, and a policy's runs follow its frames.
     backend: Option<String>,
+    /// The world the camera saw, when it was on.
+    world: Option<SceneConfig>,
     sim: &'a SimConfig,
     camera: &'a CameraConfig,
 }
@@ -213,6 +219,7 @@ pub fn run(args: &DriveArgs) -> Result<()> {
         None => args.expert.config(args.lookahead),
     };
     let cam = crate::output::load_camera_config(args.camera.as_deref())?;
+    let world = args.world.scene();
     if net.is_some() {
         lanekeep_policy::check_input_size(cam.input_width, cam.input_height)
             .map_err(|e| anyhow::anyhow!("camera.input_width, input_height: {e}"))?;
@@ -243,6 +250,7 @@ pub fn run(args: &DriveArgs) -> Result<()> {
             model: args.model.as_ref().map(|m| m.display().to_string()),
             backend: (net.is_some() || args.frames.is_some())
                 .then(|| format!("{:?}", args.backend).to_lowercase()),
+            world: (net.is_some() || args.frames.is_some()).then_some(world),
             sim: &cfg,
             camera: &cam,
         },
@@ -269,7 +277,11 @@ pub fn run(args: &DriveArgs) -> Result<()> {
         .iter()
         .map(|nt| (nt.stem.as_str(), &nt.track))
         .collect();
-    let camera = (args.frames.is_some() || net.is_some()).then_some((&cam, args.backend.into()));
+    let camera = (args.frames.is_some() || net.is_some()).then_some(Sight {
+        camera: &cam,
+        world: &world,
+        backend: args.backend.into(),
+    });
     let results: Vec<(RunRecord, Option<u32>)> = pool.install(|| {
         run_round(
             &names,

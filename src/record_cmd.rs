@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use lanekeep_imitation::{Dataset, DatasetWriter, FrameShape, RecordPlan, record_expert};
-use lanekeep_render::{Image, Renderer, SceneConfig};
+use lanekeep_render::{Image, Renderer};
 use lanekeep_report::write_atomic;
 
 use crate::DriverKind;
@@ -40,6 +40,9 @@ pub struct RecordArgs {
     /// Graphics backend.
     #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
     pub backend: BackendArg,
+    /// The world the camera sees.
+    #[arg(long, value_enum, default_value_t = crate::render_cmd::WorldArg::Varied)]
+    pub world: crate::render_cmd::WorldArg,
     /// Camera config (TOML: height_m, forward_m, pitch_deg, fov_y_deg, width, height,
     /// supersample, ...); the defaults otherwise.
     #[arg(long)]
@@ -64,13 +67,8 @@ pub fn record(args: &RecordArgs) -> Result<()> {
     let nt = &tracks[0];
     let cfg = load_sim_config(args.sim_config.as_deref())?;
     let cam = crate::output::load_camera_config(args.camera.as_deref())?;
-    let mut renderer = Renderer::new(
-        &nt.track,
-        &cam,
-        &SceneConfig::default(),
-        args.backend.into(),
-    )
-    .context("cannot start the renderer")?;
+    let mut renderer = Renderer::new(&nt.track, &cam, &args.world.scene(), args.backend.into())
+        .context("cannot start the renderer")?;
     let shape = FrameShape {
         width: cam.input_width,
         height: cam.input_height,

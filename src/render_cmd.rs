@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use lanekeep_render::{Backend, CameraPose, Renderer, SceneConfig, preprocess};
+use lanekeep_render::{Backend, CameraPose, Renderer, SceneConfig, World, preprocess};
 use lanekeep_report::write_atomic;
 use lanekeep_track::Track;
 
@@ -31,6 +31,29 @@ impl From<BackendArg> for Backend {
     }
 }
 
+/// Which world the camera sees.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WorldArg {
+    /// VBS3-like country: varied asphalt, verges, terrain, vegetation, shadows.
+    Varied,
+    /// The world as lanekeep drew it first: one asphalt, one grass, flat.
+    Clean,
+}
+
+impl WorldArg {
+    /// The scene of this world with the default dressing and light.
+    pub fn scene(self) -> SceneConfig {
+        SceneConfig {
+            kind: match self {
+                WorldArg::Varied => World::Varied,
+                WorldArg::Clean => World::Clean,
+            },
+            ..SceneConfig::default()
+        }
+    }
+}
+
 /// Arguments of `lanekeep render`.
 #[derive(Debug, Args)]
 pub struct RenderArgs {
@@ -49,6 +72,9 @@ pub struct RenderArgs {
     /// Graphics backend.
     #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
     pub backend: BackendArg,
+    /// Which world.
+    #[arg(long, value_enum, default_value_t = WorldArg::Varied)]
+    pub world: WorldArg,
     /// Camera config (TOML: height_m, forward_m, pitch_deg, fov_y_deg, width, height,
     /// supersample, ...); the defaults otherwise.
     #[arg(long)]
@@ -76,7 +102,7 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         anyhow::bail!("--offset and --heading must be finite numbers");
     }
     let cam = crate::output::load_camera_config(args.camera.as_deref())?;
-    let mut r = Renderer::new(&track, &cam, &SceneConfig::default(), args.backend.into())
+    let mut r = Renderer::new(&track, &cam, &args.world.scene(), args.backend.into())
         .context("cannot start the renderer")?;
     let (x, y) = track.offset_point(args.at, track.right_lane_offset() + args.offset);
     let yaw = track.point_at(args.at).heading + args.heading.to_radians();

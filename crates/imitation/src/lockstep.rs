@@ -18,22 +18,21 @@
 //! in lockstep).
 
 use lanekeep_policy::PilotNet;
-use lanekeep_render::{Backend, CameraConfig, Image};
+use lanekeep_render::Image;
 use lanekeep_sim::{Observation, RunRecord, SimConfig, Simulation};
 use lanekeep_track::Track;
 use rayon::prelude::*;
 
 use crate::camera_loop::camera_pose;
 use crate::error::{ImitationError, Result};
-use crate::renderers::with_renderer;
+use crate::renderers::{Sight, with_renderer};
 
 /// Drives every `(track, seed)` run with `net` at the wheel, all in lockstep; the records
 /// in the runs' order. `progress(done, total)` is called as runs end.
 pub fn drive_policy_lockstep(
     runs: &[(&Track, u64)],
     sim: &SimConfig,
-    camera: &CameraConfig,
-    backend: Backend,
+    sight: Sight<'_>,
     net: &PilotNet,
     progress: &(dyn Fn(u64, u64) + Sync),
 ) -> Result<Vec<RunRecord>> {
@@ -41,7 +40,7 @@ pub fn drive_policy_lockstep(
         .iter()
         .map(|_| |_: &Observation<'_>, out: f32| f64::from(out))
         .collect();
-    drive_lockstep(runs, sim, camera, backend, net, policy, progress)
+    drive_lockstep(runs, sim, sight, net, policy, progress)
 }
 
 /// [`drive_policy_lockstep`] with the command chosen per run by `decide[i](observation,
@@ -50,8 +49,7 @@ pub fn drive_policy_lockstep(
 pub fn drive_lockstep<D>(
     runs: &[(&Track, u64)],
     sim: &SimConfig,
-    camera: &CameraConfig,
-    backend: Backend,
+    sight: Sight<'_>,
     net: &PilotNet,
     mut decide: Vec<D>,
     progress: &(dyn Fn(u64, u64) + Sync),
@@ -77,8 +75,8 @@ where
             .par_iter()
             .map(|&i| {
                 let s = sims[i].as_ref().expect("active");
-                let pose = camera_pose(camera, &s.observe(None).body);
-                with_renderer(runs[i].0, camera, backend, |r| Ok(r.render_input(&pose)?))
+                let pose = camera_pose(sight.camera, &s.observe(None).body);
+                with_renderer(runs[i].0, sight, |r| Ok(r.render_input(&pose)?))
             })
             .collect::<Result<_>>()?;
         let mut batch = Vec::with_capacity(inputs.iter().map(|im| im.rgb.len()).sum());

@@ -1,5 +1,5 @@
 //! Renderers on worker threads: every thread keeps the renderers it has made (one per
-//! track, camera and backend), so a rayon pool renders in parallel with one wgpu device
+//! track, camera, world and backend), so a rayon pool renders in parallel with one wgpu device
 //! per thread. A renderer is taken out of the cache while it is in use: a thread that
 //! steals another job while waiting (rayon does, inside candle's and the kernels' parallel
 //! loops) makes its own rather than sharing one. Frames do not depend on which renderer
@@ -13,8 +13,21 @@ use lanekeep_track::Track;
 
 use crate::error::Result;
 
+/// What a camera sees, and how: its configuration, the world it looks at and the
+/// graphics API that draws it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sight<'a> {
+    /// The camera.
+    pub camera: &'a CameraConfig,
+    /// The world (varied or clean, its seed and light).
+    pub world: &'a SceneConfig,
+    /// The graphics API.
+    pub backend: Backend,
+}
+
 struct Cached {
     backend: Backend,
+    world: SceneConfig,
     renderer: Renderer,
 }
 
@@ -29,28 +42,30 @@ thread_local! {
 /// Most renderers a thread keeps.
 const CACHE: usize = 4;
 
-/// Calls `f` with this thread's renderer for `track` (made on first use).
+/// Calls `f` with this thread's renderer for `track` seen through `sight` (made on first
+/// use).
 pub fn with_renderer<T>(
     track: &Track,
-    camera: &CameraConfig,
-    backend: Backend,
+    sight: Sight<'_>,
     f: impl FnOnce(&mut Renderer) -> Result<T>,
 ) -> Result<T> {
     let taken = RENDERERS.with(|c| {
         let mut v = c.borrow_mut();
         v.iter()
             .position(|r| {
-                r.backend == backend
+                r.backend == sight.backend
+                    && r.world == *sight.world
                     && r.renderer.track_source() == track.source()
-                    && r.renderer.camera() == camera
+                    && r.renderer.camera() == sight.camera
             })
             .map(|i| v.remove(i))
     });
     let mut cached = match taken {
         Some(c) => c,
         None => Cached {
-            backend,
-            renderer: Renderer::new(track, camera, &SceneConfig::default(), backend)?,
+            backend: sight.backend,
+            world: *sight.world,
+            renderer: Renderer::new(track, sight.camera, sight.world, sight.backend)?,
         },
     };
     let out = f(&mut cached.renderer);
@@ -64,7 +79,7 @@ pub fn with_renderer<T>(
     out
 }
 
-/// The adapter this process renders with under `backend`.
-pub fn adapter_name(track: &Track, camera: &CameraConfig, backend: Backend) -> Result<String> {
-    with_renderer(track, camera, backend, |r| Ok(r.adapter().to_string()))
+/// The adapter this process renders with under `sight`'s backend.
+pub fn adapter_name(track: &Track, sight: Sight<'_>) -> Result<String> {
+    with_renderer(track, sight, |r| Ok(r.adapter().to_string()))
 }

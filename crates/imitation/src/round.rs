@@ -5,7 +5,7 @@
 //! Results come back in (track, run, variant) order, whatever the thread count. The
 //! experiment's evaluation round and `lanekeep drive` both go through here.
 
-use lanekeep_render::{Backend, CameraConfig, Renderer};
+use lanekeep_render::Renderer;
 use lanekeep_seed as seed;
 use lanekeep_track::Track;
 use rayon::prelude::*;
@@ -13,7 +13,7 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use crate::error::Result;
-use crate::renderers::with_renderer;
+use crate::renderers::{Sight, with_renderer};
 
 /// One run of a round.
 #[derive(Debug, Clone, Copy)]
@@ -40,7 +40,7 @@ pub fn run_round<T: Send>(
     runs: u32,
     variants: u32,
     round_seed: u64,
-    camera: Option<(&CameraConfig, Backend)>,
+    camera: Option<Sight<'_>>,
     progress: &(dyn Fn(u64, u64) + Sync),
     run: impl Fn(&RoundRun<'_>, Option<&mut Renderer>) -> Result<T> + Sync,
 ) -> Result<Vec<T>> {
@@ -67,7 +67,7 @@ pub fn run_round_then<T: Send, U: Send>(
     tracks: &[(&str, &Track)],
     runs: u32,
     round_seed: u64,
-    camera: Option<(&CameraConfig, Backend)>,
+    camera: Option<Sight<'_>>,
     progress: &(dyn Fn(u64, u64) + Sync),
     first: impl Fn(&RoundRun<'_>, Option<&mut Renderer>) -> Result<(T, bool)> + Sync,
     then: impl Fn(&RoundRun<'_>, Option<&mut Renderer>, &T) -> Result<U> + Sync,
@@ -152,11 +152,11 @@ fn round_jobs<'a>(
 /// Drives one job, with this thread's renderer for its track when the camera is on.
 fn drive<T>(
     job: &RoundRun<'_>,
-    camera: Option<(&CameraConfig, Backend)>,
+    camera: Option<Sight<'_>>,
     run: impl FnOnce(&RoundRun<'_>, Option<&mut Renderer>) -> Result<T>,
 ) -> Result<T> {
     match camera {
-        Some((cam, backend)) => with_renderer(job.track, cam, backend, |r| run(job, Some(r))),
+        Some(sight) => with_renderer(job.track, sight, |r| run(job, Some(r))),
         None => run(job, None),
     }
 }

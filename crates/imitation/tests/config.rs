@@ -195,7 +195,9 @@ fn a_saved_config_without_an_expert_section_reads_as_the_pure_pursuit_it_ran_wit
     std::fs::create_dir_all(&dir).unwrap();
     let without: String = tiny_text()
         .lines()
-        .filter(|l| !(l.starts_with("[expert]") || l.starts_with("kind = ")))
+        .filter(|l| {
+            !(l.starts_with("[expert]") || l.starts_with("[world]") || l.starts_with("kind = "))
+        })
         .map(|l| format!("{l}\n"))
         .collect();
     let old = dir.join("config.toml");
@@ -203,13 +205,18 @@ fn a_saved_config_without_an_expert_section_reads_as_the_pure_pursuit_it_ran_wit
     let saved = ExperimentConfig::load_saved(&old).unwrap();
     assert_eq!(saved.expert.kind, ExpertKind::PurePursuit);
     assert_eq!(saved.expert, lanekeep_sim::ExpertConfig::pure_pursuit());
+    // Saved before the varied world too (tiny names no world): the clean one, exactly.
+    assert_eq!(saved.world, lanekeep_render::SceneConfig::clean());
     let user = ExperimentConfig::load(&old).unwrap();
     assert_eq!(user.expert.kind, ExpertKind::Human);
+    assert_eq!(user.world.kind, lanekeep_render::World::Varied);
     // The shipped preset names the human expert; its clean variant is pure pursuit.
     let tiny = load(&tiny_text()).unwrap();
     assert_eq!(tiny.expert.kind, ExpertKind::Human);
+    assert_eq!(tiny.world.kind, lanekeep_render::World::Varied);
     let clean = tiny.clone().clean();
     assert_eq!(clean.expert.kind, ExpertKind::PurePursuit);
+    assert_eq!(clean.world.kind, lanekeep_render::World::Clean);
     assert_eq!(clean.name, "tiny-clean");
     assert_eq!(clean.clone().clean(), clean);
     std::fs::remove_dir_all(&dir).unwrap();
@@ -222,7 +229,7 @@ proptest::proptest! {
     /// naming the file; never a panic.
     #[test]
     fn any_value_for_any_field_loads_or_fails_cleanly(
-        field in 0usize..14,
+        field in 0usize..17,
         value in proptest::prop_oneof![
             proptest::prelude::any::<i64>().prop_map(|v| v.to_string()),
             proptest::prelude::any::<f64>().prop_map(|v| format!("{v:?}")),
@@ -247,6 +254,9 @@ proptest::proptest! {
             ("ewc", "fisher_samples"),
             ("rehearsal", "capacity"),
             ("train", "learning_rate"),
+            ("world", "haze_m"),
+            ("world", "tree_spacing_m"),
+            ("world", "sun_elevation_deg"),
         ][field];
         if let Err(e) = load(&with(table, key, &value)) {
             proptest::prop_assert!(e.contains("mem/exp.toml"), "{}", e);

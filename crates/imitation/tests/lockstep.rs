@@ -6,8 +6,9 @@ use std::path::{Path, PathBuf};
 
 use lanekeep_imitation::experiment::workers::{drive_policy, with_renderer};
 use lanekeep_imitation::lockstep::drive_policy_lockstep;
+use lanekeep_imitation::renderers::Sight;
 use lanekeep_policy::{Architecture, PilotNet};
-use lanekeep_render::{Backend, CameraConfig};
+use lanekeep_render::{Backend, CameraConfig, SceneConfig};
 use lanekeep_sim::SimConfig;
 use lanekeep_track::Track;
 
@@ -34,7 +35,12 @@ fn lockstep_runs_equal_the_same_runs_driven_alone() {
     let tracks = tracks();
     let sim = SimConfig::default();
     let camera = CameraConfig::default();
-    let backend = Backend::default();
+    let world = SceneConfig::default();
+    let sight = Sight {
+        camera: &camera,
+        world: &world,
+        backend: Backend::default(),
+    };
     // The policy alone at the wheel (untrained networks: short runs).
     for seed in [2, 5] {
         let net = PilotNet::new(Architecture::default(), seed, &candle_core::Device::Cpu).unwrap();
@@ -43,14 +49,14 @@ fn lockstep_runs_equal_the_same_runs_driven_alone() {
             .flat_map(|t| (1..=3u64).map(move |r| (t, 100 * seed + r)))
             .collect();
         let done = std::sync::atomic::AtomicU64::new(0);
-        let together = drive_policy_lockstep(&runs, &sim, &camera, backend, &net, &|d, n| {
+        let together = drive_policy_lockstep(&runs, &sim, sight, &net, &|d, n| {
             assert!(d <= n);
             done.store(d, std::sync::atomic::Ordering::Relaxed);
         })
         .unwrap();
         assert_eq!(done.into_inner(), runs.len() as u64);
         for (&(track, run_seed), got) in runs.iter().zip(&together) {
-            let alone = with_renderer(track, &camera, backend, |r| {
+            let alone = with_renderer(track, sight, |r| {
                 drive_policy(track, &sim, run_seed, r, &net)
             })
             .unwrap();
@@ -73,7 +79,12 @@ fn lockstep_runs_that_end_at_different_decisions_equal_them_driven_alone() {
     let tracks = tracks();
     let sim = SimConfig::default();
     let camera = CameraConfig::default();
-    let backend = Backend::default();
+    let world = SceneConfig::default();
+    let sight = Sight {
+        camera: &camera,
+        world: &world,
+        backend: Backend::default(),
+    };
     let net = PilotNet::new(Architecture::default(), 7, &candle_core::Device::Cpu).unwrap();
     let runs: Vec<(&Track, u64)> = tracks
         .iter()
@@ -88,8 +99,7 @@ fn lockstep_runs_that_end_at_different_decisions_equal_them_driven_alone() {
     let together = lanekeep_imitation::lockstep::drive_lockstep(
         &runs,
         &sim,
-        &camera,
-        backend,
+        sight,
         &net,
         runs.iter().map(|_| mixed()).collect(),
         &|_, _| {},
@@ -98,7 +108,7 @@ fn lockstep_runs_that_end_at_different_decisions_equal_them_driven_alone() {
     let mut lengths = Vec::new();
     for (&(track, seed), got) in runs.iter().zip(&together) {
         let mut decide = mixed();
-        let alone = with_renderer(track, &camera, backend, |r| {
+        let alone = with_renderer(track, sight, |r| {
             lanekeep_imitation::drive_with_camera(track, &sim, seed, r, |obs, input| {
                 Ok(Some(decide(obs, net.predict(&input.rgb)?[0])))
             })

@@ -5,8 +5,11 @@
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, OnceLock};
 
-use lanekeep_imitation::{camera_pose, renderers::with_renderer};
-use lanekeep_render::{Backend, CameraConfig, Image};
+use lanekeep_imitation::{
+    camera_pose,
+    renderers::{Sight, with_renderer},
+};
+use lanekeep_render::{Backend, CameraConfig, Image, SceneConfig};
 use lanekeep_sim::{Driver, EndReason, Expert, ExpertConfig, SimConfig, Simulation};
 use lanekeep_track::Track;
 
@@ -41,6 +44,8 @@ pub struct Setup {
     pub camera: CameraConfig,
     /// Graphics backend.
     pub backend: Backend,
+    /// The world the camera sees (the varied one, as in the experiments).
+    pub world: SceneConfig,
     /// The expert of `info["expert_action"]`: `lanekeep drive`'s default, the human-like
     /// joystick driver with a 6 m look-ahead (each episode's built from its seed).
     pub expert: ExpertConfig,
@@ -76,8 +81,18 @@ impl Setup {
             sim,
             camera,
             backend,
+            world: SceneConfig::default(),
             expert: ExpertConfig::default(),
         })
+    }
+
+    /// What the environment's camera sees, and how.
+    pub fn sight(&self) -> Sight<'_> {
+        Sight {
+            camera: &self.camera,
+            world: &self.world,
+            backend: self.backend,
+        }
     }
 
     /// The track file.
@@ -227,22 +242,16 @@ impl Episode {
     /// The model input from the car's camera now.
     pub fn render_input(&self) -> Result<Image> {
         let pose = camera_pose(&self.setup.camera, &self.sim.observe(None).body);
-        Ok(with_renderer(
-            &self.setup.track,
-            &self.setup.camera,
-            self.setup.backend,
-            |r| Ok(r.render_input(&pose)?),
-        )?)
+        Ok(with_renderer(&self.setup.track, self.setup.sight(), |r| {
+            Ok(r.render_input(&pose)?)
+        })?)
     }
 
     /// The full camera frame now (800x600 by default).
     pub fn render_frame(&self) -> Result<Image> {
         let pose = camera_pose(&self.setup.camera, &self.sim.observe(None).body);
-        Ok(with_renderer(
-            &self.setup.track,
-            &self.setup.camera,
-            self.setup.backend,
-            |r| Ok(r.render_frame(&pose)?),
-        )?)
+        Ok(with_renderer(&self.setup.track, self.setup.sight(), |r| {
+            Ok(r.render_frame(&pose)?)
+        })?)
     }
 }

@@ -10,7 +10,8 @@ use crate::error::{RenderError, Result};
 use crate::frustum::Frustum;
 use crate::order::{REVERSED_CLEAR_DEPTH, reverse_triangles, reversed_range};
 use crate::preprocess::{Image, box_downsample};
-use crate::scene::{SKY, Scene, SceneConfig, Vertex, build_scene, sun_direction};
+use crate::scene::{SKY, Scene, SceneConfig, Vertex, build_scene_seen_from, sun_direction};
+use crate::world::World;
 
 /// Which graphics API to render with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -173,7 +174,7 @@ fn upload_scene(
     cfg: &SceneConfig,
     camera: &CameraConfig,
 ) -> Uploaded {
-    let mut scene = build_scene(track, cfg, camera.far_m);
+    let mut scene = build_scene_seen_from(track, cfg, camera.far_m, camera.height_m);
     let mesh = std::mem::take(&mut scene.mesh);
     let vertices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
         label: Some("vertices"),
@@ -263,12 +264,25 @@ fn adapter_name(info: &wgpu::AdapterInfo) -> String {
     format!("{} ({})", info.name, parts.join(", "))
 }
 
+/// Which faces the scene's pipelines skip: the varied world's are all wound
+/// counter-clockwise seen from outside (from above for the flat ones, from outside for
+/// the objects' sides), so its back faces, always hidden behind front ones, need not be
+/// rasterized; the clean world draws every face, as it always did, so that its pixels stay
+/// what they were bit for bit.
+fn cull_mode(scene: &SceneConfig) -> Option<wgpu::Face> {
+    match scene.kind {
+        World::Varied => Some(wgpu::Face::Back),
+        World::Clean => None,
+    }
+}
+
 /// `shading`'s two pipelines (see [`Pipelines`]).
 fn make_pipelines(
     device: &wgpu::Device,
     layout: &wgpu::PipelineLayout,
     shader: &wgpu::ShaderModule,
     shading: Shading,
+    cull: Option<wgpu::Face>,
 ) -> Pipelines {
     let attributes =
         wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x3, 3 => Float32];
@@ -289,7 +303,8 @@ fn make_pipelines(
             },
             primitive: wgpu::PrimitiveState {
                 topology: wgpu::PrimitiveTopology::TriangleList,
-                cull_mode: None,
+                front_face: wgpu::FrontFace::Ccw,
+                cull_mode: cull,
                 ..Default::default()
             },
             depth_stencil: Some(wgpu::DepthStencilState {
@@ -330,6 +345,7 @@ impl Renderer {
         backend: Backend,
     ) -> Result<Self> {
         camera.validate()?;
+        scene.validate()?;
         let (_instance, adapter) = open_adapter(backend)?;
         let info = adapter.get_info();
         let adapter_name = adapter_name(&info);
@@ -364,7 +380,13 @@ impl Renderer {
             bind_group_layouts: &[Some(&bind_layout)],
             immediate_size: 0,
         });
-        let pipelines = make_pipelines(&device, &layout, &shader, Shading::Uniform);
+        let pipelines = make_pipelines(
+            &device,
+            &layout,
+            &shader,
+            Shading::Uniform,
+            cull_mode(scene),
+        );
 
         let up = upload_scene(&device, track, scene, camera);
         let (uniforms, bind_group) = Self::make_uniforms(&device, &bind_layout, 1);
@@ -463,6 +485,7 @@ impl Renderer {
                 &self.pipeline_layout,
                 &self.shader,
                 Shading::Reference,
+                cull_mode(&self.scene),
             ));
         }
         self.shading = shading;

@@ -1,8 +1,12 @@
 //! The lanekeep camera: offscreen wgpu rendering of a track's road scene.
 //!
-//! [`Renderer`] builds the scene from a [`lanekeep_track::Track`] (grey asphalt with solid
-//! white edge lines and a dashed white centre line, textured grass verges, a clear sky with
-//! distance haze, sunlight, and sparse seeded posts and trees beside the road) and renders
+//! [`Renderer`] builds the scene from a [`lanekeep_track::Track`] in one of two worlds
+//! ([`World`]): the varied one (asphalt that changes along the route with patches, cracks
+//! and wear, shoulders and verges that vary, rolling terrain, trees, bushes, forest
+//! edges, poles, signs and guard rails with their shadows on the road) or the clean one
+//! (grey asphalt with solid white edge lines and a dashed white centre line, textured
+//! grass, sparse seeded posts and trees), both under a clear sky with distance haze and
+//! sunlight, and renders
 //! it from a car-mounted camera ([`CameraConfig`], [`CameraPose`]): the full 800x600 frame,
 //! or the 66x200 model input directly (only the region below the horizon, supersampled
 //! and box-filtered), one view or many per submission.
@@ -19,9 +23,14 @@ pub mod error;
 pub mod frustum;
 mod gpu;
 pub mod order;
+mod pavement;
 pub mod preprocess;
+mod props;
 pub mod run_out;
 pub mod scene;
+mod shadow;
+mod terrain;
+mod world;
 
 pub use camera::{CameraConfig, CameraPose, Mat4, project_to_pixel};
 pub use error::{RenderError, Result};
@@ -29,4 +38,8 @@ pub use frustum::Frustum;
 pub use gpu::{Backend, Drawing, Renderer, Shading};
 pub use preprocess::{Image, box_downsample, crop_below_horizon, preprocess, resize};
 pub use run_out::run_out_length;
-pub use scene::{Chunk, GROUP_TRIANGLES, Group, PAINT_HEIGHT_M, Scene, SceneConfig, build_scene};
+pub use scene::{
+    Chunk, GROUP_TRIANGLES, Group, PAINT_HEIGHT_M, Scene, SceneConfig, build_scene,
+    build_scene_seen_from,
+};
+pub use world::World;

@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::frustum::Frustum;
 use crate::run_out::{run_out_length, run_out_points};
+use crate::world::{World, build_varied};
 
 /// One vertex: position, normal, colour, material (see `shaders/scene.wgsl`).
 #[repr(C)]
@@ -20,10 +21,13 @@ pub struct Vertex {
     pub material: f32,
 }
 
-/// Scene dressing and light (defaults: the thesis's sunny, unobstructed view).
+/// Scene dressing and light (defaults: the thesis's sunny, unobstructed view, in the
+/// varied world).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SceneConfig {
+    /// Which world: `varied` (VBS3-like country) or `clean` (one asphalt, one grass, flat).
+    pub kind: World,
     /// Seed of the roadside objects' placement.
     pub seed: u64,
     /// Average spacing of roadside trees along each side, metres (0: none).
@@ -41,6 +45,7 @@ pub struct SceneConfig {
 impl Default for SceneConfig {
     fn default() -> Self {
         Self {
+            kind: World::Varied,
             seed: 7,
             tree_spacing_m: 35.0,
             post_spacing_m: 50.0,
@@ -51,16 +56,59 @@ impl Default for SceneConfig {
     }
 }
 
+impl SceneConfig {
+    /// Checks ranges; the error names the field (`world.haze_m`). Renderers are built
+    /// from a checked config only: a spacing near zero would place objects by the million.
+    pub fn validate(&self) -> crate::error::Result<()> {
+        let bad = |field: &str, reason: String| crate::error::RenderError::Invalid {
+            field: format!("world.{field}"),
+            reason,
+        };
+        let spacing = |name: &str, v: f64, lo: f64| {
+            if v.is_finite() && (v == 0.0 || (lo..=10_000.0).contains(&v)) {
+                Ok(())
+            } else {
+                Err(bad(
+                    name,
+                    format!("{v} must be 0 (none) or within {lo}..=10000"),
+                ))
+            }
+        };
+        spacing("tree_spacing_m", self.tree_spacing_m, 2.0)?;
+        spacing("post_spacing_m", self.post_spacing_m, 1.0)?;
+        let within = |name: &str, v: f64, lo: f64, hi: f64| {
+            if v.is_finite() && (lo..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(bad(name, format!("{v} is outside {lo}..={hi}")))
+            }
+        };
+        within("sun_elevation_deg", self.sun_elevation_deg, 5.0, 90.0)?;
+        within("sun_azimuth_deg", self.sun_azimuth_deg, -360.0, 360.0)?;
+        within("haze_m", self.haze_m, 10.0, 1.0e6)?;
+        Ok(())
+    }
+
+    /// The clean world with the default dressing and light: the scene as lanekeep drew
+    /// it before the varied world, pixel for pixel.
+    pub fn clean() -> Self {
+        Self {
+            kind: World::Clean,
+            ..Self::default()
+        }
+    }
+}
+
 /// Sky colour (linear RGB) behind everything.
 pub const SKY: [f32; 3] = [0.53, 0.72, 0.92];
-const GRASS: [f32; 3] = [0.30, 0.52, 0.20];
+pub(crate) const GRASS: [f32; 3] = [0.30, 0.52, 0.20];
 const ASPHALT: [f32; 3] = [0.26, 0.26, 0.27];
-const PAINT: [f32; 3] = [0.93, 0.93, 0.90];
+pub(crate) const PAINT: [f32; 3] = [0.93, 0.93, 0.90];
 const TRUNK: [f32; 3] = [0.36, 0.25, 0.15];
 const CROWN: [f32; 3] = [0.16, 0.38, 0.13];
 const POST: [f32; 3] = [0.90, 0.90, 0.88];
 
-const UP: [f32; 3] = [0.0, 0.0, 1.0];
+pub(crate) const UP: [f32; 3] = [0.0, 0.0, 1.0];
 
 /// A flat surface drawn on the ground: height (small offsets keep paint above asphalt above
 /// grass without z-fighting), colour and material.
@@ -96,8 +144,19 @@ pub struct Mesh {
 
 impl Mesh {
     fn quad(&mut self, p: [[f32; 3]; 4], n: [f32; 3], color: [f32; 3], material: f32) {
+        self.quad_colors(p, n, [color; 4], material);
+    }
+
+    /// A quad with a colour per vertex.
+    pub(crate) fn quad_colors(
+        &mut self,
+        p: [[f32; 3]; 4],
+        n: [f32; 3],
+        colors: [[f32; 3]; 4],
+        material: f32,
+    ) {
         let base = self.vertices.len() as u32;
-        for position in p {
+        for (position, color) in p.into_iter().zip(colors) {
             self.vertices.push(Vertex {
                 position,
                 normal: n,
@@ -107,6 +166,67 @@ impl Mesh {
         }
         self.indices
             .extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
+    }
+
+    /// An upright prism over the counter-clockwise footprint `corners` from height `z[0]`
+    /// to `z[1]`: its top and four sides (the bottom is never seen).
+    /// A top above `eye_m`, which no camera looks down on, is left out.
+    pub(crate) fn prism(
+        &mut self,
+        corners: [[f64; 2]; 4],
+        z: [f64; 2],
+        color: [f32; 3],
+        eye_m: f64,
+    ) {
+        let c = corners.map(|p| [p[0] as f32, p[1] as f32]);
+        let top = z[1] <= eye_m;
+        let [z0, z1] = z.map(|h| h as f32);
+        if top {
+            self.quad(c.map(|p| [p[0], p[1], z1]), UP, color, 0.0);
+        }
+        for i in 0..4 {
+            let (a, b) = (c[i], c[(i + 1) % 4]);
+            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+            let l = dx.hypot(dy).max(1e-9);
+            self.quad(
+                [
+                    [a[0], a[1], z0],
+                    [b[0], b[1], z0],
+                    [b[0], b[1], z1],
+                    [a[0], a[1], z1],
+                ],
+                [dy / l, -dx / l, 0.0],
+                color,
+                0.0,
+            );
+        }
+    }
+
+    /// A flat convex polygon (counter-clockwise seen from above), a colour per vertex, as
+    /// a fan.
+    pub(crate) fn polygon(
+        &mut self,
+        points: &[[f32; 3]],
+        colors: &[[f32; 3]],
+        normal: [f32; 3],
+        material: f32,
+    ) {
+        if points.len() < 3 {
+            return;
+        }
+        let base = self.vertices.len() as u32;
+        for (&position, &color) in points.iter().zip(colors) {
+            self.vertices.push(Vertex {
+                position,
+                normal,
+                color,
+                material,
+            });
+        }
+        for k in 1..points.len() as u32 - 1 {
+            self.indices
+                .extend_from_slice(&[base, base + k, base + k + 1]);
+        }
     }
 
     /// An axis-aligned box on the ground at (x, y) (five faces; the bottom is never seen).
@@ -168,13 +288,14 @@ impl Mesh {
     }
 }
 
-/// Arc lengths for the road mesh: dense where the road bends, sparse on straights.
-fn road_stations(track: &Track) -> Vec<f64> {
+/// Arc lengths for the road mesh: dense where the road bends (a station every
+/// `turn_deg` of heading), sparse on straights (every 8 m).
+pub(crate) fn road_stations(track: &Track, turn_deg: f64) -> Vec<f64> {
     let mut out = vec![0.0];
     let mut last_heading = track.point_at(0.0).heading;
     let mut last_s = 0.0;
     for p in track.samples().iter().skip(1) {
-        let bent = (p.point.heading - last_heading).abs() > 1.5f64.to_radians();
+        let bent = (p.point.heading - last_heading).abs() > turn_deg.to_radians();
         if bent || p.s - last_s >= 8.0 || p.s >= track.length() {
             out.push(p.s);
             last_heading = p.point.heading;
@@ -188,10 +309,10 @@ fn road_stations(track: &Track) -> Vec<f64> {
 }
 
 /// SplitMix64: a tiny seeded generator for object placement.
-struct Mix(u64);
+pub(crate) struct Mix(pub(crate) u64);
 
 impl Mix {
-    fn next(&mut self) -> f64 {
+    pub(crate) fn next(&mut self) -> f64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
         let mut z = self.0;
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
@@ -242,6 +363,10 @@ pub struct Group {
 /// one call, so their number costs little.
 pub const GROUP_TRIANGLES: usize = 16;
 
+/// Kept ranges this few indices apart (two groups) are drawn as one: a software
+/// rasterizer spends more on a draw call than on clipping away the few triangles between.
+const JOIN_GAP: u32 = 6 * GROUP_TRIANGLES as u32;
+
 /// The scene: one mesh, cut into chunks along the route for view culling.
 #[derive(Debug, Clone, Default)]
 pub struct Scene {
@@ -257,7 +382,7 @@ pub struct Scene {
 const CHUNK_M: f64 = 40.0;
 
 impl Scene {
-    fn close_chunk(&mut self, first: usize, always: bool) {
+    pub(crate) fn close_chunk(&mut self, first: usize, always: bool) {
         let count = self.mesh.indices.len() - first;
         if count == 0 {
             return;
@@ -335,8 +460,9 @@ impl Scene {
 
     /// The index ranges to draw for one view, in order, into `out` (cleared first):
     /// without `view`, every chunk [`Scene::visible`] gives, whole; with it, only their
-    /// groups that reach into the view volume, adjacent ones joined into one range. Either
-    /// way the triangles that can reach the image are drawn, in the same order.
+    /// groups that reach into the view volume, ranges at most [`JOIN_GAP`] indices apart
+    /// joined into one (with the triangles between, which the view clips away). Either way
+    /// the triangles that can reach the image are drawn, in the same order.
     pub fn draws(
         &self,
         eye: [f64; 3],
@@ -355,7 +481,9 @@ impl Scene {
             for g in groups.iter().filter(|g| !f.excludes(g.centre, g.radius)) {
                 let r = g.first_index..g.first_index + g.index_count;
                 match out.last_mut() {
-                    Some(last) if last.end == r.start => last.end = r.end,
+                    Some(last) if r.start >= last.end && r.start - last.end <= JOIN_GAP => {
+                        last.end = r.end
+                    }
                     _ => out.push(r),
                 }
             }
@@ -370,13 +498,24 @@ type Object = (f64, f64, f64, bool, f64, f64);
 /// goes on past the target for that far where it can ([`run_out_length`]), so that no view
 /// from the route sees it end.
 pub fn build_scene(track: &Track, cfg: &SceneConfig, far_m: f64) -> Scene {
-    let mut sc = Scene::default();
-    let run_out = run_out_length(track, far_m);
-    let scene_end = track.length() + run_out;
-    let beyond = run_out_points(track, run_out);
-    // The ground: the route's bounds, padded by 1,500 m or, for a longer run-out, enough
-    // to hold it. Whenever the pad holds the run-out (a far plane under ~1.4 km) its
-    // corners stay where they were, and with them the grass's pixels along the route.
+    build_scene_seen_from(track, cfg, far_m, f64::INFINITY)
+}
+
+/// [`build_scene`] for cameras no higher than `eye_m` above the road: the tops of the
+/// varied world's objects above that are left out, since no such camera sees them (it
+/// stands on the road, which is flat).
+pub fn build_scene_seen_from(track: &Track, cfg: &SceneConfig, far_m: f64, eye_m: f64) -> Scene {
+    match cfg.kind {
+        World::Clean => build_clean(track, cfg, far_m),
+        World::Varied => build_varied(track, cfg, far_m, eye_m),
+    }
+}
+
+/// The ground plane as the first chunk, drawn whatever the camera: the route's bounds,
+/// padded by 1,500 m or, for a longer run-out, enough to hold it. Whenever the pad holds
+/// the run-out (a far plane under ~1.4 km) its corners stay where they were, and with them
+/// the grass's pixels along the route.
+pub(crate) fn ground(sc: &mut Scene, track: &Track, run_out: f64) {
     let (x0, y0, x1, y1) = track.bounds();
     let pad = (run_out + 100.0).max(1500.0);
     let g = |x: f64, y: f64| [x as f32, y as f32, 0.0];
@@ -392,10 +531,38 @@ pub fn build_scene(track: &Track, cfg: &SceneConfig, far_m: f64) -> Scene {
         1.0,
     );
     sc.close_chunk(0, true);
+}
+
+/// The route's chunks, then the run-out's, each at most [`CHUNK_M`] long (one, the whole
+/// route, for a route of length zero).
+pub(crate) fn chunk_bounds(track: &Track, scene_end: f64) -> Vec<(f64, f64)> {
+    let mut bounds = Vec::new();
+    for (from, to) in [(0.0, track.length()), (track.length(), scene_end)] {
+        let n = ((to - from) / CHUNK_M).ceil() as usize;
+        bounds.extend((0..n).map(|k| {
+            (
+                from + k as f64 * CHUNK_M,
+                (from + (k + 1) as f64 * CHUNK_M).min(to),
+            )
+        }));
+    }
+    if bounds.is_empty() {
+        bounds.push((0.0, track.length()));
+    }
+    bounds
+}
+
+/// The clean world (see [`World::Clean`]).
+fn build_clean(track: &Track, cfg: &SceneConfig, far_m: f64) -> Scene {
+    let mut sc = Scene::default();
+    let run_out = run_out_length(track, far_m);
+    let scene_end = track.length() + run_out;
+    let beyond = run_out_points(track, run_out);
+    ground(&mut sc, track, run_out);
 
     let road = track.road();
     let half = 0.5 * road.road_width_m;
-    let stations = road_stations(track);
+    let stations = road_stations(track, 1.5);
     let mk = track.markings();
     let e = track.edge_line_offset();
     let lw = 0.5 * mk.line_width_m;
@@ -445,21 +612,7 @@ pub fn build_scene(track: &Track, cfg: &SceneConfig, far_m: f64) -> Scene {
         trees(&mut rng, side, track.length(), scene_end, &mut objects);
     }
 
-    // Chunks of the route, then of the run-out, each at most CHUNK_M long.
-    let mut bounds = Vec::new();
-    for (from, to) in [(0.0, track.length()), (track.length(), scene_end)] {
-        let n = ((to - from) / CHUNK_M).ceil() as usize;
-        bounds.extend((0..n).map(|k| {
-            (
-                from + k as f64 * CHUNK_M,
-                (from + (k + 1) as f64 * CHUNK_M).min(to),
-            )
-        }));
-    }
-    if bounds.is_empty() {
-        bounds.push((0.0, track.length()));
-    }
-    for (a, b) in bounds {
+    for (a, b) in chunk_bounds(track, scene_end) {
         let first = sc.mesh.indices.len();
         let mut ss: Vec<f64> = vec![a];
         ss.extend(stations.iter().copied().filter(|&s| s > a && s < b));

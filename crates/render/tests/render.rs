@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use lanekeep_render::{
     Backend, CameraConfig, CameraPose, Drawing, Image, PAINT_HEIGHT_M, Renderer, SceneConfig,
-    Shading, preprocess, project_to_pixel, run_out_length,
+    Shading, World, preprocess, project_to_pixel, run_out_length,
 };
 use lanekeep_track::{Limits, Track};
 
@@ -163,14 +163,27 @@ fn batched_inputs_equal_single_ones_and_repeat_exactly() {
 
 #[test]
 fn golden_model_input() {
-    // A committed reference at a fixed pose; LANEKEEP_BLESS=1 rewrites it deliberately.
-    // Tolerance: mean absolute difference below 3/255. GL and Vulkan on Mesa agree exactly;
-    // the margin is for GPUs, whose rasterization and float rounding differ slightly.
+    // Committed references at a fixed pose, one a world; LANEKEEP_BLESS=1 rewrites them
+    // deliberately. The clean world's is the image it has always been (its pixels must
+    // not move, so that figures taken with it can be rerun).
+    golden_in(
+        SceneConfig::clean(),
+        "assets/reference/input-short_curves-s25.png",
+    );
+    golden_in(
+        SceneConfig::default(),
+        "assets/reference/input-short_curves-s25-varied.png",
+    );
+}
+
+/// Tolerance: mean absolute difference below 3/255. GL and Vulkan on Mesa agree exactly;
+/// the margin is for GPUs, whose rasterization and float rounding differ slightly.
+fn golden_in(world: SceneConfig, file: &str) {
     let t = fixture("short_curves");
-    let mut r = renderer(&t);
+    let mut r = Renderer::new(&t, &CameraConfig::default(), &world, Backend::Auto).unwrap();
     let cam = *r.camera();
     let img = r.render_input(&pose_at(&t, &cam, 25.0, 0.2)).unwrap();
-    let golden = repo().join("assets/reference/input-short_curves-s25.png");
+    let golden = repo().join(file);
     if std::env::var_os("LANEKEEP_BLESS").is_some() {
         std::fs::create_dir_all(golden.parent().unwrap()).unwrap();
         std::fs::write(&golden, img.to_png().unwrap()).unwrap();
@@ -223,12 +236,23 @@ fn the_road_goes_on_past_the_target() {
     // Near the target of a 100 m straight the camera sees what it sees at the same place on
     // a 600 m one: road, lines and posts to the far plane, not asphalt ending at grass
     // (trained policies steered away from that end and drew takeovers in its last metres).
-    // Without trees, whose run-out stream differs, the two scenes differ only in where
-    // their chunks are cut, so the images agree to a few pixels at chunk seams.
-    let scene = SceneConfig {
-        tree_spacing_m: 0.0,
-        ..SceneConfig::default()
-    };
+    // Without trees, whose run-out stream differs, the two clean scenes differ only in
+    // where their chunks are cut, so the images agree to a few pixels at chunk seams; the
+    // varied world's verges and shoulders take every few stations from each chunk's cut,
+    // so theirs agree to a fraction of a level.
+    for (kind, limit) in [(World::Clean, 0.05), (World::Varied, 1.0)] {
+        run_out_matches(
+            SceneConfig {
+                kind,
+                tree_spacing_m: 0.0,
+                ..SceneConfig::default()
+            },
+            limit,
+        );
+    }
+}
+
+fn run_out_matches(scene: SceneConfig, limit: f64) {
     let cam = CameraConfig::default();
     let (short, long) = (straight(100.0), straight(600.0));
     let mut near_end = Renderer::new(&short, &cam, &scene, Backend::Auto).unwrap();
@@ -248,8 +272,10 @@ fn the_road_goes_on_past_the_target() {
         let mad_input = a.mean_abs_diff(&b).unwrap();
         eprintln!("s = {s}: frame {mad:.4}/255, input {mad_input:.4}/255");
         assert!(
-            mad < 0.05 && mad_input < 0.05,
-            "at s = {s} m, 100 m route against 600 m: frame {mad:.3}/255, input {mad_input:.3}/255"
+            mad < limit && mad_input < limit,
+            "{:?} world, at s = {s} m, 100 m route against 600 m: frame {mad:.3}/255, input \
+             {mad_input:.3}/255",
+            scene.kind
         );
     }
 }
@@ -286,7 +312,9 @@ fn the_run_out_leaves_the_routes_own_scene_as_it_was() {
     let far = CameraConfig::default().far_m;
     for name in SHIPPED_TRACKS {
         let t = Track::load(repo().join(format!("tracks/{name}.toml"))).unwrap();
-        let cfg = SceneConfig::default();
+        // The clean world's property (the varied one's terrain and objects are placed for
+        // the whole scenery, run-out included).
+        let cfg = SceneConfig::clean();
         // A run-out of 0 builds the scene as it was before the run-out existed.
         let (without, with) = (build_scene(&t, &cfg, 0.0), build_scene(&t, &cfg, far));
         let route = without.chunks.len();
@@ -349,11 +377,15 @@ fn identity_cases() -> impl Iterator<Item = (Track, Renderer, Vec<CameraPose>)> 
         Track::load(repo().join("tracks/train1.toml")).unwrap(),
     ]
     .into_iter()
-    .map(|t| {
-        let r = renderer(&t);
-        let cam = *r.camera();
-        let poses = poses_along(&t, &cam, 120);
-        (t, r, poses)
+    .flat_map(|t| {
+        // Both worlds: the varied one draws with back-face culling and its shadows are
+        // geometry of the scene, and both must keep every identity.
+        [SceneConfig::clean(), SceneConfig::default()].map(|world| {
+            let cam = CameraConfig::default();
+            let r = Renderer::new(&t, &cam, &world, Backend::Auto).unwrap();
+            let poses = poses_along(&t, &cam, 120);
+            (t.clone(), r, poses)
+        })
     })
 }
 

@@ -59,7 +59,7 @@ pub(super) fn ensure_base(ctx: &Ctx<'_>) -> Result<BaseState> {
         },
         expert: cfg.expert,
     };
-    with_renderer(&bt.track, &cfg.camera, cfg.backend, |r| {
+    with_renderer(&bt.track, cfg.sight(), |r| {
         record_expert(&bt.track, &cfg.sim, r, &mut writer, &plan, |n| {
             ctx.stage(None, 0, Stage::Record, n, cfg.base.samples)
         })

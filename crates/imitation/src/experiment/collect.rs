@@ -219,7 +219,7 @@ pub fn collect(
             start_s: leg.start_s,
             stop_s: leg.stop_s,
         };
-        with_renderer(&nt.track, &cfg.camera, cfg.backend, |r| {
+        with_renderer(&nt.track, cfg.sight(), |r| {
             if dagger {
                 // The mixture's expert is the supervisor's: built alike from the run's
                 // seed and asked at every decision, it gives the same commands.

@@ -26,6 +26,7 @@
 //! [dagger]      beta_decay 0.5 (beta_i = beta_decay^i: expert share of iteration i)
 //! [safety]      the takeover rule (see `safety`)
 //! [expert]      kind = "human" (the joystick driver, lanekeep_sim::Human) | "pure_pursuit"
+//! [world]       kind = "varied" (VBS3-like country, lanekeep_render::World) | "clean"
 //! [sim] [camera] backend = "auto"
 //! ```
 
@@ -34,7 +35,7 @@ use std::path::{Path, PathBuf};
 use lanekeep_policy::{
     DEFAULT_CAPACITY, DEFAULT_FISHER_SAMPLES, DEFAULT_LAMBDA, FisherKind, TrainConfig,
 };
-use lanekeep_render::{Backend, CameraConfig};
+use lanekeep_render::{Backend, CameraConfig, SceneConfig, World};
 use lanekeep_sim::{ExpertConfig, SimConfig};
 use serde::{Deserialize, Serialize};
 
@@ -423,6 +424,11 @@ pub struct ExperimentConfig {
     /// Camera.
     #[serde(default)]
     pub camera: CameraConfig,
+    /// The world the camera sees: the varied, VBS3-like one by default, or the clean one
+    /// (a saved config without this section was written before the varied world and
+    /// reads as clean, see [`Self::load_saved`]).
+    #[serde(default)]
+    pub world: SceneConfig,
     /// Graphics backend (frames, and so policy runs, differ slightly between them).
     #[serde(default)]
     pub backend: Backend,
@@ -528,10 +534,21 @@ impl ExperimentConfig {
         Self::from_toml_str(text, &dir.join(format!("{name}.toml")), &dir)
     }
 
+    /// What the experiment's camera sees, and how.
+    pub fn sight(&self) -> crate::renderers::Sight<'_> {
+        crate::renderers::Sight {
+            camera: &self.camera,
+            world: &self.world,
+            backend: self.backend,
+        }
+    }
+
     /// The `clean` variant of this experiment: the task as lanekeep had it before the
-    /// human-like expert and the steering lag (the bare pure-pursuit expert, wheels that
-    /// head for the command at once), so that every figure taken then can be rerun.
+    /// human-like expert, the steering lag and the varied world (the bare pure-pursuit
+    /// expert, wheels that head for the command at once, one asphalt and one grass on flat
+    /// ground), so that every figure taken then can be rerun.
     pub fn clean(mut self) -> Self {
+        self.world.kind = World::Clean;
         self.expert = ExpertConfig {
             kind: lanekeep_sim::ExpertKind::PurePursuit,
             ..self.expert

@@ -455,7 +455,7 @@ pub fn run_experiment(
         });
     }
     let tracks = load_tracks(cfg)?;
-    let adapter = adapter_name(&tracks[0].track, &cfg.camera, cfg.backend)?;
+    let adapter = adapter_name(&tracks[0].track, cfg.sight())?;
     if mode == Mode::Fresh {
         write_atomic(&ExperimentDir(dir).config(), cfg.to_toml().as_bytes())?;
         write_json_atomic(&ExperimentDir(dir).identity(), &Identity::of(cfg))?;

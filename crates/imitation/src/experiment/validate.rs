@@ -92,26 +92,39 @@ pub(crate) fn drop_derived_json(config: &mut serde_json::Value) {
 
 /// Gives the config `table` an experiment folder saved the settings it was run with where
 /// it predates them: a config saved without an `[expert]` section was driven by the bare
-/// pure-pursuit expert, lanekeep's only one then (the default is now the human model).
-/// Says whether anything was added.
+/// pure-pursuit expert, lanekeep's only one then (the default is now the human model),
+/// and one without a `[world]` section saw the clean world (the default is now the varied
+/// one). Says whether anything was added.
 pub(crate) fn fill_legacy(table: &mut toml::Table) -> bool {
-    if table.contains_key("expert") {
-        return false;
+    let mut added = false;
+    for (section, kind) in [("expert", "pure_pursuit"), ("world", "clean")] {
+        if table.contains_key(section) {
+            continue;
+        }
+        let mut t = toml::Table::new();
+        t.insert("kind".into(), toml::Value::String(kind.into()));
+        table.insert(section.into(), toml::Value::Table(t));
+        added = true;
     }
-    let mut expert = toml::Table::new();
-    expert.insert("kind".into(), toml::Value::String("pure_pursuit".into()));
-    table.insert("expert".into(), toml::Value::Table(expert));
-    true
+    added
 }
 
 /// [`fill_legacy`] for the config inside a folder's identity (JSON).
 pub(crate) fn fill_legacy_json(config: &mut serde_json::Value) {
-    if let Some(o) = config.as_object_mut()
-        && !o.contains_key("expert")
-    {
+    let Some(o) = config.as_object_mut() else {
+        return;
+    };
+    if !o.contains_key("expert") {
         o.insert(
             "expert".into(),
             serde_json::to_value(lanekeep_sim::ExpertConfig::pure_pursuit())
+                .unwrap_or(serde_json::Value::Null),
+        );
+    }
+    if !o.contains_key("world") {
+        o.insert(
+            "world".into(),
+            serde_json::to_value(lanekeep_render::SceneConfig::clean())
                 .unwrap_or(serde_json::Value::Null),
         );
     }
@@ -277,6 +290,10 @@ impl ExperimentConfig {
         self.camera.validate().map_err(|e| match e {
             lanekeep_render::RenderError::Invalid { field, reason } => issue(&field, reason),
             other => issue("camera", other.to_string()),
+        })?;
+        self.world.validate().map_err(|e| match e {
+            lanekeep_render::RenderError::Invalid { field, reason } => issue(&field, reason),
+            other => issue("world", other.to_string()),
         })?;
         let (w, h) = (self.camera.input_width, self.camera.input_height);
         lanekeep_policy::check_input_size(w, h)

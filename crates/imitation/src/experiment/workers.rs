@@ -101,7 +101,7 @@ pub fn evaluate_with(
     supervised: SupervisedRuns,
 ) -> Result<Vec<Evaluated>> {
     let names: Vec<(&str, &Track)> = tracks.iter().map(|t| (t.stem.as_str(), &t.track)).collect();
-    let camera = Some((&cfg.camera, cfg.backend));
+    let camera = Some(cfg.sight());
     let watch = Watch {
         safety: &cfg.safety,
         criterion: cfg.collection.safety.evaluation_criterion(),

@@ -1,0 +1,706 @@
+//! Which world the camera sees, and the varied one's assembly.
+//!
+//! [`World::Clean`] is the scene lanekeep drew first, kept pixel for pixel so that every
+//! figure taken with it can be rerun: one asphalt, one grass, flat to the horizon, sparse
+//! trees and posts. [`World::Varied`] is VBS3's kind of country within the thesis's
+//! conditions (sunny, paved roads with white markings, an unobstructed view): asphalt that
+//! changes along the route, shoulders and verges that vary, gently rolling terrain away
+//! from the road, several kinds of vegetation at several distances, forest edges, poles,
+//! signs and guard rails, and their shadows on the road. It is seeded per track (the
+//! scene's seed mixed with the track's name), so a track looks the same on every run and
+//! two tracks do not look alike.
+
+use lanekeep_track::Track;
+use serde::{Deserialize, Serialize};
+
+use crate::pavement::Pavement;
+use crate::props::{Prism, Site};
+use crate::run_out::run_out_length;
+use crate::scene::{
+    GRASS, Mesh, PAINT, Scene, SceneConfig, UP, chunk_bounds, road_stations, sun_direction,
+};
+use crate::shadow::{clip_box, prism_shadow};
+use crate::terrain::{CELL_M, FLOOR_M, RoadIndex, Terrain};
+
+/// The world's kind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum World {
+    /// The world as lanekeep drew it first (one asphalt, one grass, flat).
+    Clean,
+    /// VBS3-like country within the thesis's conditions (see the module's documentation).
+    #[default]
+    Varied,
+}
+
+impl World {
+    /// Parses `clean` or `varied`.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s.to_ascii_lowercase().as_str() {
+            "clean" => Some(Self::Clean),
+            "varied" => Some(Self::Varied),
+            _ => None,
+        }
+    }
+}
+
+const ASPHALT: [f32; 3] = [0.26, 0.26, 0.27];
+const GRAVEL: [f32; 3] = [0.43, 0.41, 0.37];
+/// Material ids (see `shaders/scene.wgsl`).
+const PLAIN: f32 = 0.0;
+const GRASS_NOISE: f32 = 1.0;
+const ASPHALT_NOISE: f32 = 2.0;
+const PAINT_MATERIAL: f32 = 3.0;
+
+/// Layer heights, bottom up: each surface lies above the one it covers.
+const VERGE_Z: f32 = 0.005;
+const SHOULDER_Z: f32 = 0.007;
+const ROAD_Z: f32 = 0.01;
+const WEAR_Z: f32 = 0.012;
+const CRACK_Z: f32 = 0.014;
+const PATCH_Z: f32 = 0.016;
+const PAINT_Z: f32 = crate::scene::PAINT_HEIGHT_M;
+/// Outer edge of the verge band beyond the paved edge, metres.
+const VERGE_M: f64 = 6.5;
+/// Heading change between road stations in bends, degrees (the clean world takes 1.5):
+/// the chords sag under 2 cm even at a 30 m radius, which no 200x66 input resolves.
+const TURN_DEG: f64 = 4.0;
+
+/// FNV-1a of a track's name: mixed into the scene's seed so that each track has its own
+/// world.
+fn name_hash(name: &str) -> u64 {
+    name.bytes().fold(0xCBF2_9CE4_8422_2325, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01B3)
+    })
+}
+
+fn scale(c: [f32; 3], k: [f32; 3]) -> [f32; 3] {
+    [c[0] * k[0], c[1] * k[1], c[2] * k[2]]
+}
+
+/// A band along the road between lateral offsets `lat(s)` (ascending), coloured per vertex
+/// by `color(s, outer)`; a vertex at a station takes the colour of the quad's side of it,
+/// so a change of stretch at a station is sharp.
+fn band(
+    m: &mut Mesh,
+    track: &Track,
+    ss: &[f64],
+    lat: impl Fn(f64) -> [f64; 2],
+    z: f32,
+    color: impl Fn(f64, bool) -> [f32; 3],
+    material: f32,
+) {
+    for w in ss.windows(2) {
+        if w[1] <= w[0] {
+            continue;
+        }
+        let (a, b) = (w[0], w[1]);
+        let eps = 1e-6 * (b - a);
+        let (la, lb) = (lat(a), lat(b));
+        let p = |s: f64, l: f64| {
+            let (x, y) = track.offset_point(s, l);
+            [x as f32, y as f32, z]
+        };
+        m.quad_colors(
+            [p(a, la[1]), p(a, la[0]), p(b, lb[0]), p(b, lb[1])],
+            UP,
+            [
+                color(a + eps, true),
+                color(a + eps, false),
+                color(b - eps, false),
+                color(b - eps, true),
+            ],
+            material,
+        );
+    }
+}
+
+/// The largest lateral offset that stays clear of the centre of curvature on the inside
+/// of a bend at `s` on side `side`, so that bands do not fold over themselves.
+fn inner_limit(track: &Track, side: f64, s: f64) -> f64 {
+    let kappa = track.point_at(s).curvature;
+    if side * kappa > 0.0 {
+        0.9 / kappa.abs()
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// The varied world's scene (see [`World::Varied`]).
+pub(crate) fn build_varied(track: &Track, cfg: &SceneConfig, far_m: f64, eye_m: f64) -> Scene {
+    let mut sc = Scene::default();
+    let seed = cfg.seed ^ name_hash(track.name());
+    let run_out = run_out_length(track, far_m);
+    let scene_end = track.length() + run_out;
+    crate::scene::ground(&mut sc, track, run_out);
+
+    let road = track.road();
+    let half = 0.5 * road.road_width_m;
+    let index = RoadIndex::new(track, scene_end);
+    let terrain = Terrain::new(seed, half);
+    let pave = Pavement::new(seed, half, scene_end);
+    let props = Site {
+        track,
+        index: &index,
+        terrain: &terrain,
+        half,
+        end: scene_end,
+        seed,
+        tree_spacing_m: cfg.tree_spacing_m,
+        post_spacing_m: cfg.post_spacing_m,
+    }
+    .place();
+
+    let bounds = chunk_bounds(track, scene_end);
+    let cells = terrain_cells(track, &index, &terrain, &bounds, scene_end);
+    let mut stations = road_stations(track, TURN_DEG);
+    stations.extend(pave.joints());
+    stations.sort_by(f64::total_cmp);
+    stations.dedup();
+    let mk = track.markings();
+    let e = track.edge_line_offset();
+    let lw = 0.5 * mk.line_width_m;
+    let lane = track.right_lane_offset().abs();
+    let sun = sun_direction(cfg).map(f64::from);
+    let shade = Shade {
+        track,
+        pave: &pave,
+        half,
+        edge: e,
+        line: lw,
+        dash: [mk.dash_m, mk.dash_m + mk.gap_m],
+    };
+    let grass_at = |x: f64, y: f64| {
+        let d = index.distance(x, y);
+        (terrain.height(x, y, d), scale(GRASS, terrain.tint(x, y, d)))
+    };
+
+    for (k, &(a, b)) in bounds.iter().enumerate() {
+        let first = sc.mesh.indices.len();
+        let mut ss: Vec<f64> = vec![a];
+        ss.extend(stations.iter().copied().filter(|&s| s > a && s < b));
+        ss.push(b);
+        let m = &mut sc.mesh;
+        // Bottom up, so that the reversed draw meets the top layers first.
+        for &(i, j) in &cells[k] {
+            let (x0, y0) = (i as f64 * CELL_M, j as f64 * CELL_M);
+            let corners =
+                [(0.0, 0.0), (CELL_M, 0.0), (CELL_M, CELL_M), (0.0, CELL_M)].map(|(dx, dy)| {
+                    let (x, y) = (x0 + dx, y0 + dy);
+                    let (h, c) = grass_at(x, y);
+                    ([x as f32, y as f32, h as f32], c)
+                });
+            let p = corners.map(|c| c.0);
+            // The normal of the quad's mean plane (the cross product of its diagonals).
+            let (d1, d2) = (
+                [p[2][0] - p[0][0], p[2][1] - p[0][1], p[2][2] - p[0][2]],
+                [p[3][0] - p[1][0], p[3][1] - p[1][1], p[3][2] - p[1][2]],
+            );
+            let n = [
+                d1[1] * d2[2] - d1[2] * d2[1],
+                d1[2] * d2[0] - d1[0] * d2[2],
+                d1[0] * d2[1] - d1[1] * d2[0],
+            ];
+            let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+            m.quad_colors(p, n.map(|v| v / l), corners.map(|c| c.1), GRASS_NOISE);
+        }
+        // The bands off the paved width and on it take every second or third station:
+        // they are flat and lie on or under the road's own edges, so their chords do not
+        // show, and triangles are most of a frame's cost on a software rasterizer.
+        let (ss2, ss3) = (every(&ss, 2), every(&ss, 4));
+        for side in [1.0, -1.0] {
+            // Verge: the grass's own colour at its outer edge, where it meets the ground;
+            // its inner edge lies under the shoulder.
+            let lat = |s: f64| {
+                let outer = (half + VERGE_M).min(inner_limit(track, side, s)).max(half);
+                if side > 0.0 {
+                    [half, outer]
+                } else {
+                    [-outer, -half]
+                }
+            };
+            let verge = |s: f64, outer_edge: bool| {
+                // `band`'s `outer` is the larger lateral offset.
+                let far = outer_edge == (side > 0.0);
+                if far {
+                    GRASS
+                } else {
+                    scale(GRASS, pave.verge(side, s))
+                }
+            };
+            band(m, track, &ss3, lat, VERGE_Z, verge, GRASS_NOISE);
+            let lat = |s: f64| {
+                let w = half + pave.shoulder(side, s);
+                if side > 0.0 {
+                    [half - 0.05, w]
+                } else {
+                    [-w, -half + 0.05]
+                }
+            };
+            let gravel = |s: f64, _| GRAVEL.map(|c| c * pave.gravel(side, s));
+            band(m, track, &ss2, lat, SHOULDER_Z, gravel, ASPHALT_NOISE);
+        }
+        let asphalt = |s: f64, _| ASPHALT.map(|c| c * pave.asphalt(s));
+        band(
+            m,
+            track,
+            &ss,
+            |_| [-half, half],
+            ROAD_Z,
+            asphalt,
+            ASPHALT_NOISE,
+        );
+        for run in runs(&ss2, |s| pave.worn(s)) {
+            for centre in [-lane, lane] {
+                for wheel in [-0.8, 0.8] {
+                    let l = centre + wheel;
+                    let dark = |s: f64, _| ASPHALT.map(|c| c * 0.91 * pave.asphalt(s));
+                    band(
+                        m,
+                        track,
+                        &run,
+                        |_| [l - 0.2, l + 0.2],
+                        WEAR_Z,
+                        dark,
+                        ASPHALT_NOISE,
+                    );
+                }
+            }
+        }
+        for (list, z, material) in [
+            (&pave.cracks, CRACK_Z, PLAIN),
+            (&pave.patches, PATCH_Z, ASPHALT_NOISE),
+        ] {
+            for p in list.iter().filter(|p| p.s[0] >= a && p.s[0] < b) {
+                let tone = |s: f64, _| ASPHALT.map(|c| c * p.tone * pave.asphalt(s));
+                let mid = 0.5 * (p.s[0] + p.s[1]);
+                band(
+                    m,
+                    track,
+                    &[p.s[0], mid, p.s[1]],
+                    |_| p.lat,
+                    z,
+                    tone,
+                    material,
+                );
+            }
+        }
+        let paint = |s: f64, _| PAINT.map(|c| c * pave.paint(s));
+        band(
+            m,
+            track,
+            &ss,
+            |_| [e - lw, e + lw],
+            PAINT_Z,
+            paint,
+            PAINT_MATERIAL,
+        );
+        band(
+            m,
+            track,
+            &ss,
+            |_| [-e - lw, -e + lw],
+            PAINT_Z,
+            paint,
+            PAINT_MATERIAL,
+        );
+        let period = mk.dash_m + mk.gap_m;
+        let mut s = (a / period).ceil() * period;
+        while s < b {
+            let end = (s + mk.dash_m).min(scene_end);
+            band(
+                m,
+                track,
+                &[s, end],
+                |_| [-lw, lw],
+                PAINT_Z,
+                paint,
+                PAINT_MATERIAL,
+            );
+            s += period;
+        }
+        let here: Vec<&Prism> = props.iter().filter(|p| p.s >= a && p.s < b).collect();
+        let casting: Vec<&&Prism> = here.iter().filter(|p| p.shadow).collect();
+        for object in casting.chunk_by(|a, b| a.object == b.object) {
+            let outline = prism_shadow(object.iter().map(|p| (&p.corners, p.z)), sun);
+            shade.cast(m, &outline, object[0].s);
+        }
+        for p in &here {
+            m.prism(p.corners, p.z, p.color, eye_m);
+        }
+        sc.close_chunk(first, false);
+    }
+    sc
+}
+
+/// Lays shadows on the varied world's flat surfaces (see [`crate::shadow`]).
+struct Shade<'a> {
+    track: &'a Track,
+    pave: &'a Pavement,
+    half: f64,
+    /// Edge-line offset and half width of a line, metres.
+    edge: f64,
+    line: f64,
+    /// Dash length and period of the centre line, metres.
+    dash: [f64; 2],
+}
+
+/// A normal facing away from any sun above the horizon: the shader lights a surface with
+/// it by the ambient light alone.
+const SHADED: [f32; 3] = [0.0, 0.0, -1.0];
+/// Heights of the shadow pieces, each just above the surface it darkens and below the one
+/// above that.
+const SHADE_GRASS_Z: f32 = 0.006;
+const SHADE_GRAVEL_Z: f32 = 0.008;
+const SHADE_ASPHALT_Z: f32 = 0.018;
+const SHADE_PAINT_Z: f32 = 0.022;
+
+/// Where a shadow piece goes: the arc lengths and lateral offsets it is cut to, its
+/// height and the material of the surface beneath.
+#[derive(Clone, Copy)]
+struct Piece {
+    s: [f64; 2],
+    lat: [f64; 2],
+    z: f32,
+    material: f32,
+}
+
+impl Shade<'_> {
+    /// The shadow `outline` (x, y) of an object beside the road at arc length `s`, as
+    /// pieces on each surface it falls on. An outline that does not project onto one
+    /// stretch of road (it lies where two stretches pass each other) is left out.
+    fn cast(&self, m: &mut Mesh, outline: &[[f64; 2]], s: f64) {
+        let mut proj = lanekeep_track::Projector::new();
+        let road: Vec<[f64; 2]> = outline
+            .iter()
+            .map(|p| {
+                let f = proj.project(self.track, p[0], p[1], 0.0);
+                [f.s, f.lateral_from_centre]
+            })
+            .collect();
+        let (lo, hi) = road.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| {
+            (lo.min(p[0]), hi.max(p[0]))
+        });
+        if outline.len() < 3 || hi - lo > 30.0 || (lo - s).abs() > 30.0 {
+            return;
+        }
+        let all = [f64::MIN, f64::MAX];
+        let pave = self.pave;
+        // Grass: the verge's colour near the road, the ground's beyond (the road and the
+        // shoulder, above it, cover what lies under them).
+        let grass = |s: f64, l: f64| {
+            let side = l.signum();
+            let t = ((l.abs() - self.half) / VERGE_M).clamp(0.0, 1.0) as f32;
+            let v = pave.verge(side, s);
+            scale(GRASS, [0, 1, 2].map(|k| v[k] + (1.0 - v[k]) * t))
+        };
+        self.piece(
+            m,
+            &road,
+            Piece {
+                s: all,
+                lat: all,
+                z: SHADE_GRASS_Z,
+                material: GRASS_NOISE,
+            },
+            &grass,
+        );
+        for side in [1.0, -1.0] {
+            let w = self.half + pave.shoulder(side, s);
+            let lat = if side > 0.0 { [0.0, w] } else { [-w, 0.0] };
+            let gravel = |s: f64, _: f64| GRAVEL.map(|c| c * pave.gravel(side, s));
+            self.piece(
+                m,
+                &road,
+                Piece {
+                    s: all,
+                    lat,
+                    z: SHADE_GRAVEL_Z,
+                    material: ASPHALT_NOISE,
+                },
+                &gravel,
+            );
+        }
+        let asphalt = |s: f64, _: f64| ASPHALT.map(|c| c * pave.asphalt(s));
+        let paved = [-self.half, self.half];
+        self.piece(
+            m,
+            &road,
+            Piece {
+                s: all,
+                lat: paved,
+                z: SHADE_ASPHALT_Z,
+                material: ASPHALT_NOISE,
+            },
+            &asphalt,
+        );
+        let paint = |s: f64, _: f64| PAINT.map(|c| c * pave.paint(s));
+        let (e, lw) = (self.edge, self.line);
+        for lat in [[e - lw, e + lw], [-e - lw, -e + lw]] {
+            self.piece(
+                m,
+                &road,
+                Piece {
+                    s: all,
+                    lat,
+                    z: SHADE_PAINT_Z,
+                    material: PAINT_MATERIAL,
+                },
+                &paint,
+            );
+        }
+        let [dash, period] = self.dash;
+        let mut k = (lo / period).floor() * period;
+        while k < hi {
+            let at = Piece {
+                s: [k, k + dash],
+                lat: [-lw, lw],
+                z: SHADE_PAINT_Z,
+                material: PAINT_MATERIAL,
+            };
+            self.piece(m, &road, at, &paint);
+            k += period;
+        }
+    }
+
+    /// The part of the outline `road` (arc length, lateral offset) within `at`'s arc
+    /// lengths and lateral offsets, at its height, shaded.
+    fn piece(
+        &self,
+        m: &mut Mesh,
+        road: &[[f64; 2]],
+        at: Piece,
+        color: &dyn Fn(f64, f64) -> [f32; 3],
+    ) {
+        let Piece {
+            s,
+            lat,
+            z,
+            material,
+        } = at;
+        let part = clip_box(road, s, lat);
+        if part.len() < 3 {
+            return;
+        }
+        let points: Vec<[f32; 3]> = part
+            .iter()
+            .map(|p| {
+                let (x, y) = self.track.offset_point(p[0], p[1]);
+                [x as f32, y as f32, z]
+            })
+            .collect();
+        let colors: Vec<[f32; 3]> = part.iter().map(|p| color(p[0], p[1])).collect();
+        m.polygon(&points, &colors, SHADED, material);
+    }
+}
+
+/// Every `k`-th of the stations `ss`, the first and the last always.
+fn every(ss: &[f64], k: usize) -> Vec<f64> {
+    let mut out: Vec<f64> = ss.iter().copied().step_by(k).collect();
+    if let (Some(&last), Some(&kept)) = (ss.last(), out.last())
+        && kept != last
+    {
+        out.push(last);
+    }
+    out
+}
+
+/// The maximal runs of consecutive stations where `keep` holds, each at least two long.
+fn runs(ss: &[f64], keep: impl Fn(f64) -> bool) -> Vec<Vec<f64>> {
+    let mut out: Vec<Vec<f64>> = Vec::new();
+    let mut cur: Vec<f64> = Vec::new();
+    for &s in ss {
+        if keep(s) {
+            cur.push(s);
+        } else {
+            if cur.len() >= 2 {
+                out.push(std::mem::take(&mut cur));
+            }
+            cur.clear();
+        }
+    }
+    if cur.len() >= 2 {
+        out.push(cur);
+    }
+    out
+}
+
+/// The terrain's raised cells, as lattice coordinates, for each chunk of `bounds`: a cell
+/// goes with the chunk of the road nearest its centre, and only cells with a vertex above
+/// the flat floor are kept (the ground plane is the rest).
+fn terrain_cells(
+    track: &Track,
+    index: &RoadIndex,
+    terrain: &Terrain,
+    bounds: &[(f64, f64)],
+    end: f64,
+) -> Vec<Vec<(i64, i64)>> {
+    let mut out = vec![Vec::new(); bounds.len()];
+    let reach = terrain.reach() + CELL_M;
+    let (mut x0, mut y0, mut x1, mut y1) = track.bounds();
+    let (ex, ey) = track.offset_point(end, 0.0);
+    x0 = x0.min(ex) - reach;
+    y0 = y0.min(ey) - reach;
+    x1 = x1.max(ex) + reach;
+    y1 = y1.max(ey) + reach;
+    let (i0, i1) = ((x0 / CELL_M).floor() as i64, (x1 / CELL_M).ceil() as i64);
+    let (j0, j1) = ((y0 / CELL_M).floor() as i64, (y1 / CELL_M).ceil() as i64);
+    let width = (i1 - i0 + 1) as usize;
+    let raised: Vec<bool> = (j0..=j1)
+        .flat_map(|j| (i0..=i1).map(move |i| (i, j)))
+        .map(|(i, j)| {
+            let (x, y) = (i as f64 * CELL_M, j as f64 * CELL_M);
+            terrain.height(x, y, index.distance(x, y)) > FLOOR_M
+        })
+        .collect();
+    let at = |i: i64, j: i64| raised[(j - j0) as usize * width + (i - i0) as usize];
+    for j in j0..j1 {
+        for i in i0..i1 {
+            if !(at(i, j) || at(i + 1, j) || at(i, j + 1) || at(i + 1, j + 1)) {
+                continue;
+            }
+            let (cx, cy) = ((i as f64 + 0.5) * CELL_M, (j as f64 + 0.5) * CELL_M);
+            let Some((_, s)) = index.nearest(cx, cy, reach + CELL_M) else {
+                continue;
+            };
+            let k = bounds
+                .partition_point(|&(_, b)| b <= s)
+                .min(bounds.len() - 1);
+            out[k].push((i, j));
+        }
+    }
+    // In Morton order within a chunk, so that a run of consecutive cells (a culling
+    // group) is a compact block, not a row across both sides of the road.
+    for cells in &mut out {
+        cells.sort_by_key(|&(i, j)| morton(i - i0, j - j0));
+    }
+    out
+}
+
+/// The Morton (Z-order) code of non-negative lattice coordinates.
+fn morton(i: i64, j: i64) -> u64 {
+    let spread = |v: i64| {
+        let mut x = (v.max(0) as u64) & 0xFFFF_FFFF;
+        x = (x | (x << 16)) & 0x0000_FFFF_0000_FFFF;
+        x = (x | (x << 8)) & 0x00FF_00FF_00FF_00FF;
+        x = (x | (x << 4)) & 0x0F0F_0F0F_0F0F_0F0F;
+        x = (x | (x << 2)) & 0x3333_3333_3333_3333;
+        (x | (x << 1)) & 0x5555_5555_5555_5555
+    };
+    spread(i) | (spread(j) << 1)
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use super::*;
+    use crate::scene::{Vertex, build_scene};
+
+    fn track(name: &str) -> Track {
+        Track::load(Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../tracks/{name}.toml")))
+            .unwrap()
+    }
+
+    fn triangles(sc: &Scene) -> impl Iterator<Item = [&Vertex; 3]> {
+        sc.mesh
+            .indices
+            .chunks_exact(3)
+            .map(|t| [0, 1, 2].map(|k| &sc.mesh.vertices[t[k] as usize]))
+    }
+
+    fn geometric_normal(t: [&Vertex; 3]) -> [f32; 3] {
+        let [a, b, c] = t.map(|v| v.position);
+        let (u, w) = (
+            [b[0] - a[0], b[1] - a[1], b[2] - a[2]],
+            [c[0] - a[0], c[1] - a[1], c[2] - a[2]],
+        );
+        [
+            u[1] * w[2] - u[2] * w[1],
+            u[2] * w[0] - u[0] * w[2],
+            u[0] * w[1] - u[1] * w[0],
+        ]
+    }
+
+    #[test]
+    fn a_track_looks_the_same_every_time_and_unlike_another_or_the_clean_world() {
+        let t = track("test");
+        let cfg = SceneConfig::default();
+        let a = build_scene(&t, &cfg, 300.0);
+        let b = build_scene(&t, &cfg, 300.0);
+        assert_eq!(a.mesh.vertices, b.mesh.vertices);
+        assert_eq!(a.mesh.indices, b.mesh.indices);
+        let clean = build_scene(&t, &SceneConfig::clean(), 300.0);
+        assert_ne!(a.mesh.vertices.len(), clean.mesh.vertices.len());
+        // Another seed, another world; another track, another world.
+        let reseeded = build_scene(&t, &SceneConfig { seed: 8, ..cfg }, 300.0);
+        assert_ne!(a.mesh.vertices, reseeded.mesh.vertices);
+        assert_ne!(name_hash("train1"), name_hash("train2"));
+    }
+
+    #[test]
+    fn every_face_is_wound_to_face_its_viewer_so_culling_drops_only_hidden_ones() {
+        // Back-face culling keeps a triangle whose corners run counter-clockwise as the
+        // camera sees them: for the flat surfaces (shadow pieces included, whatever their
+        // normal says to the shader) that is from above, for objects' sides from outside.
+        for name in ["train1", "test"] {
+            let sc = build_scene(&track(name), &SceneConfig::default(), 300.0);
+            let mut shaded = 0;
+            for t in triangles(&sc) {
+                let g = geometric_normal(t);
+                let n = t[0].normal;
+                if n == SHADED {
+                    shaded += 1;
+                    assert!(g[2] > 0.0, "{name}: a shadow piece faces down");
+                } else {
+                    let dot = g[0] * n[0] + g[1] * n[1] + g[2] * n[2];
+                    assert!(dot > 0.0, "{name}: a face wound against its normal {n:?}");
+                }
+            }
+            assert!(shaded > 50, "{name}: {shaded} shadow triangles");
+        }
+    }
+
+    #[test]
+    fn nothing_raised_stands_on_any_road() {
+        // Hills and objects keep off the paved width of every stretch of road (tracks
+        // pass near themselves): every point of every triangle raised above the road's
+        // layers lies farther than the half width from every centre line.
+        for name in ["train1", "train2", "test"] {
+            let t = track(name);
+            let half = 0.5 * t.road().road_width_m;
+            let end = t.length() + run_out_length(&t, 300.0);
+            let index = RoadIndex::new(&t, end);
+            let sc = build_scene(&t, &SceneConfig::default(), 300.0);
+            let mut raised = 0;
+            for tri in triangles(&sc) {
+                let p = tri.map(|v| v.position.map(f64::from));
+                let mid = |a: [f64; 3], b: [f64; 3]| [0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])];
+                let c = [
+                    (p[0][0] + p[1][0] + p[2][0]) / 3.0,
+                    (p[0][1] + p[1][1] + p[2][1]) / 3.0,
+                ];
+                let points = [
+                    [p[0][0], p[0][1]],
+                    [p[1][0], p[1][1]],
+                    [p[2][0], p[2][1]],
+                    mid(p[0], p[1]),
+                    mid(p[1], p[2]),
+                    mid(p[2], p[0]),
+                    c,
+                ];
+                if p.iter().any(|q| q[2] > 0.05) {
+                    raised += 1;
+                    for q in points {
+                        let d = index.distance(q[0], q[1]);
+                        assert!(
+                            d > half + 0.3,
+                            "{name}: raised geometry {d:.2} m from a road"
+                        );
+                    }
+                }
+            }
+            assert!(raised > 1000, "{name}: {raised} raised triangles");
+        }
+    }
+}
