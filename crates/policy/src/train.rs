@@ -199,7 +199,7 @@ pub fn train(
 ) -> Result<TrainReport> {
     cfg.validate()?;
     data.check()?;
-    let mut rng = lanekeep_seed::stream(cfg.seed, "train/split");
+    let mut rng = lanekeep_seed::stream(cfg.seed, lanekeep_seed::names::TRAIN_SPLIT);
     let mut order: Vec<usize> = (0..data.len()).collect();
     order.shuffle(&mut rng);
     let n_val = (data.len() as f64 * cfg.validation_fraction).round() as usize;
@@ -314,8 +314,8 @@ pub fn train_split_in(
         fused,
         opt,
         weights,
-        shuffle_rng: lanekeep_seed::stream(cfg.seed, "train/shuffle"),
-        dropout_rng: lanekeep_seed::stream(cfg.seed, "train/dropout"),
+        shuffle_rng: lanekeep_seed::stream(cfg.seed, lanekeep_seed::names::TRAIN_SHUFFLE),
+        dropout_rng: lanekeep_seed::stream(cfg.seed, lanekeep_seed::names::TRAIN_DROPOUT),
         report: TrainReport {
             train_mse: Vec::new(),
             ewc_penalty: Vec::new(),

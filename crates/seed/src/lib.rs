@@ -8,6 +8,8 @@
 //! same numbers. Names are paths (`"base/record"`, `"train/shuffle"`); a name's meaning is
 //! fixed once results have been published with it.
 
+pub mod names;
+
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 

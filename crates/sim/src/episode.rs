@@ -183,7 +183,7 @@ impl<'t> Simulation<'t> {
         } else {
             0.0
         };
-        let mut start_rng = seed::stream(seed, "start");
+        let mut start_rng = seed::stream(seed, seed::names::START);
         let n = &cfg.noise;
         let dl = clamped_normal(&mut start_rng, n.start_lateral_sd_m, n.start_lateral_max_m);
         let dh = clamped_normal(
@@ -212,7 +212,7 @@ impl<'t> Simulation<'t> {
             seed,
             car,
             projector,
-            noise_rng: seed::stream(seed, "steering-noise"),
+            noise_rng: seed::stream(seed, seed::names::STEERING_NOISE),
             steering_noise,
             frenet,
             time_s: 0.0,

@@ -85,7 +85,7 @@ impl ExpertConfig {
                 self.human,
                 controller,
                 1.0 / f64::from(sim.decision_hz),
-                lanekeep_seed::stream(seed, "expert/human"),
+                lanekeep_seed::stream(seed, lanekeep_seed::names::EXPERT_HUMAN),
             ))),
         }
     }

@@ -49,7 +49,7 @@ pub(super) fn ensure_base(ctx: &Ctx<'_>) -> Result<BaseState> {
     let mut writer = DatasetWriter::create(&data_dir, FrameShape::MODEL_INPUT)?;
     let plan = RecordPlan {
         samples: cfg.base.samples,
-        seed: seed::derive(cfg.seed, "base/record"),
+        seed: seed::derive(cfg.seed, seed::names::BASE_RECORD),
         iteration: 0,
         track_name: bt.stem.clone(),
         max_runs: 50,
@@ -74,7 +74,7 @@ pub(super) fn ensure_base(ctx: &Ctx<'_>) -> Result<BaseState> {
         ds.len(),
         cfg.ewc.fisher_samples,
         cfg.train.validation_fraction,
-        seed::derive(cfg.seed, "base/split"),
+        seed::derive(cfg.seed, seed::names::BASE_SPLIT),
     );
     split.save(&stage.split())?;
     let (all_frames, all_labels) = examples_of(&ds, None)?;
@@ -82,7 +82,7 @@ pub(super) fn ensure_base(ctx: &Ctx<'_>) -> Result<BaseState> {
     let (vframes, vlabels) = select(&all_frames, &all_labels, &split.validation);
     let net = PilotNet::new(
         Architecture::default(),
-        seed::derive(cfg.seed, "base/init"),
+        seed::derive(cfg.seed, seed::names::BASE_INIT),
         &Device::Cpu,
     )?;
     let epochs = cfg.base.epochs.unwrap_or(cfg.train.epochs);
@@ -97,7 +97,7 @@ pub(super) fn ensure_base(ctx: &Ctx<'_>) -> Result<BaseState> {
             labels: &vlabels,
         },
         epochs,
-        "base/train",
+        seed::names::BASE_TRAIN,
         None,
         (None, 0),
         // The base model trains alone, with every thread of the caller's pool.

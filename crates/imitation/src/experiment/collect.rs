@@ -209,7 +209,7 @@ pub fn collect(
         }
         let run_seed = seed::derive(
             cfg.seed,
-            &format!("collect/{who}/{iteration}/{}/{number}", nt.stem),
+            &seed::names::collect_run(who, iteration, &nt.stem, number),
         );
         let plan = CollectPlan {
             track_name: nt.stem.clone(),
@@ -227,7 +227,7 @@ pub fn collect(
                     cfg.expert.build(&cfg.sim, run_seed),
                     PolicyDriver::new(net),
                     beta,
-                    seed::stream(run_seed, "mixture"),
+                    seed::stream(run_seed, seed::names::MIXTURE),
                 );
                 collect_mixture(
                     cfg,
@@ -291,7 +291,7 @@ fn perturbed<D: Driver>(d: D, leg: &Leg, cfg: &ExperimentConfig, run_seed: u64) 
         if leg.perturb { c.perturb_rate } else { 0.0 },
         c.perturb_amplitude,
         c.perturb_length,
-        seed::stream(run_seed, "perturb"),
+        seed::stream(run_seed, seed::names::PERTURB),
     )
 }
 

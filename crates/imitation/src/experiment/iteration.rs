@@ -71,7 +71,7 @@ pub(super) fn run_iteration(
     let stage = StageDir(work.clone());
     remove_dir(&work)?;
     std::fs::create_dir_all(&work).map_err(io(&work))?;
-    let label = |what: &str| format!("{what}/{}/{i}", a.as_str());
+    let label = |stage: &str| seed::names::iteration(stage, a.as_str(), i);
 
     // The previous model, from disk (as a resumed run would have it).
     let ck = load_checkpoint(&layout.stage(a, i - 1).model(), &Device::Cpu)?;
@@ -152,7 +152,7 @@ pub(super) fn run_iteration(
         new.len(),
         n_fisher,
         cfg.train.validation_fraction,
-        seed::derive(cfg.seed, &label("split")),
+        seed::derive(cfg.seed, &label(seed::names::SPLIT)),
     );
     split.save(&stage.split())?;
     // The new data is read once; the training, validation and Fisher sets are taken from
@@ -177,7 +177,10 @@ pub(super) fn run_iteration(
             // The reservoir starts from the base data's training examples.
             let base_ds = Dataset::open(&layout.stage(a, 0).data())?;
             let base_split = Split::load(&layout.stage(a, 0).split(), base_ds.len())?;
-            let mut r = Reservoir::new(cfg.rehearsal.capacity, seed::derive(cfg.seed, "rehearsal"));
+            let mut r = Reservoir::new(
+                cfg.rehearsal.capacity,
+                seed::derive(cfg.seed, seed::names::REHEARSAL),
+            );
             r.extend(base_split.train.iter().map(|&k| (0u32, k as u32)));
             state.reservoir = Some(r);
         }
@@ -243,7 +246,7 @@ pub(super) fn run_iteration(
             labels: &vlabels,
         },
         epochs,
-        &label("train"),
+        &label(seed::names::TRAIN),
         ewc.as_ref(),
         (Some(a), i),
         share,
@@ -257,7 +260,7 @@ pub(super) fn run_iteration(
             labels: &labels,
         },
         classifier.map(|c| c.net),
-        &label("safety"),
+        &label(seed::names::SAFETY),
         &stage.classifier(),
         (Some(a), i),
     )?;

@@ -98,7 +98,10 @@ impl Ctx<'_> {
             return Ok(None);
         }
         let tcfg = lanekeep_policy::TrainConfig {
-            seed: lanekeep_seed::derive(self.cfg.seed, &format!("{label}/train")),
+            seed: lanekeep_seed::derive(
+                self.cfg.seed,
+                &lanekeep_seed::names::under(label, lanekeep_seed::names::TRAIN),
+            ),
             ..self.cfg.train
         };
         let (c, report) = crate::classifier::train_classifier(
@@ -109,7 +112,10 @@ impl Ctx<'_> {
                 self.cfg.collection.classifier_threshold,
             ),
             previous,
-            lanekeep_seed::derive(self.cfg.seed, &format!("{label}/init")),
+            lanekeep_seed::derive(
+                self.cfg.seed,
+                &lanekeep_seed::names::under(label, lanekeep_seed::names::INIT),
+            ),
             &tcfg,
             |s, n| self.stage(algorithm, iteration, Stage::Train, s as u64, n as u64),
         )?;
