@@ -26,9 +26,10 @@ static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 /// Headless, deterministic lane-keeping simulator with an imitation-learning loop.
 ///
-/// Tracks are TOML files of straights, arcs and clothoids (see tracks/ and the README);
-/// the car is a rapier3d ray-cast vehicle held at 20 km/h; the expert is a pure-pursuit
-/// controller with privileged state that stands in for the thesis's human driver.
+/// Tracks are TOML files of straights, arcs and clothoids (see tracks/ and docs/tracks.md);
+/// the car is a rapier3d ray-cast vehicle held at 20 km/h; the expert, standing in for the
+/// thesis's human driver, is a human-like joystick driver on a pure-pursuit controller with
+/// privileged state.
 #[derive(Debug, Parser)]
 #[command(name = "lanekeep", version, about, long_about = None, propagate_version = true)]
 struct Cli {

@@ -37,8 +37,8 @@ use crate::driver::{Driver, Observation};
 use crate::error::{Result, SimError};
 use crate::expert::PurePursuit;
 
-/// The human model's settings (defaults: the calibrated driver, see README's
-/// calibration section).
+/// The human model's settings (defaults: the calibrated driver, see
+/// docs/calibration.md).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct HumanConfig {

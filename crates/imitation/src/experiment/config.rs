@@ -300,7 +300,7 @@ pub struct EwcConfig {
     /// empirical Fisher (squared loss gradients of labelled held-out examples, which the
     /// thesis keeps) is the default: with the output-gradient one the penalty was 15-34 %
     /// of the loss on the training tracks, blocking the new data's fit and the
-    /// training-track finishes (README, issue 9).
+    /// training-track finishes (docs/protocol.md, issue 9).
     pub fisher: FisherKind,
     /// Online EWC's decay of the old Fisher.
     pub online_gamma: f64,

@@ -18,7 +18,7 @@ class LaneKeepEnv(gym.Env):
     """Lane keeping on one track at 20 km/h, seen through the car's camera.
 
     Args:
-        track: a track file (TOML, see ``tracks/`` and the track format in the README).
+        track: a track file (TOML, see ``tracks/`` and the track format in ``docs/tracks.md``).
         seed: the first ``reset()`` without a seed acts as ``reset(seed=seed)``.
         camera: a camera config file (TOML; the defaults otherwise).
         sim: a simulator config file (TOML: rates, speed, vehicle, noise; the defaults,
