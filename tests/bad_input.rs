@@ -112,6 +112,12 @@ fn no_command_overwrites_files_it_did_not_write() {
     assert!(e.contains("did not write"), "{e}");
     let e = fails(&["render", "--track", TRACK, "--at", "10", "--out", m]);
     assert!(e.contains("did not write"), "{e}");
+    // Commands that start something new refuse a used folder after locking it, and
+    // take their lock file with them.
+    let e = fails(&["experiment", "--preset", "tiny", "--out", m]);
+    assert!(e.contains("is not empty"), "{e}");
+    let e = fails(&["sweep", "plan", "tiny", "--out", m]);
+    assert!(e.contains("is not empty"), "{e}");
     assert_eq!(snapshot(&mine), before, "not even a lock file was left");
     // A command's own folder is its to rewrite; another command's is not.
     let drive = dir.join("drive");

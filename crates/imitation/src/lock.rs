@@ -18,6 +18,18 @@ pub const LOCK_FILE: &str = ".lanekeep.lock";
 pub struct OutputLock {
     file: File,
     path: PathBuf,
+    /// For a fresh start ([`OutputLock::fresh_folder`]) until [`OutputLock::keep`]: what
+    /// this lock created, removed again on drop, so that a start that fails or is refused
+    /// leaves the folder as it found it.
+    tidy: Option<Tidy>,
+}
+
+/// What a fresh start's lock created: its lock file, and the folder if it was missing.
+#[derive(Debug)]
+struct Tidy {
+    dir: PathBuf,
+    created_dir: bool,
+    created_file: bool,
 }
 
 impl OutputLock {
@@ -27,7 +39,42 @@ impl OutputLock {
             path: dir.to_path_buf(),
             source,
         })?;
-        Self::at(&dir.join(LOCK_FILE), dir, what)
+        Self::at(&dir.join(LOCK_FILE), dir, what).map(|(lock, _)| lock)
+    }
+
+    /// [`OutputLock::folder`] for a command that starts something new in `dir` and may
+    /// still refuse or fail before its first output: until [`OutputLock::keep`], dropping
+    /// the lock removes what taking it created (the lock file, and the folder if it was
+    /// missing and holds nothing else), so a refused or failed start leaves no trace. A
+    /// lock file that was there before stays.
+    pub fn fresh_folder(dir: &Path, what: &str) -> Result<Self> {
+        let created_dir = !dir.is_dir();
+        std::fs::create_dir_all(dir).map_err(|source| ImitationError::Io {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+        match Self::at(&dir.join(LOCK_FILE), dir, what) {
+            Ok((mut lock, created_file)) => {
+                lock.tidy = Some(Tidy {
+                    dir: dir.to_path_buf(),
+                    created_dir,
+                    created_file,
+                });
+                Ok(lock)
+            }
+            Err(e) => {
+                if created_dir {
+                    let _ = std::fs::remove_dir(dir);
+                }
+                Err(e)
+            }
+        }
+    }
+
+    /// Keeps what [`OutputLock::fresh_folder`] created: the start is going ahead (call it
+    /// before the first output is written).
+    pub fn keep(&mut self) {
+        self.tidy = None;
     }
 
     /// Locks `dir` as the output folder of `owner` (a command, e.g. `"lanekeep drive"`),
@@ -85,7 +132,11 @@ impl OutputLock {
                     file.write_all(words).map_err(io)?;
                     file.flush().map_err(io)?;
                 }
-                Ok(Self { file, path: lock })
+                Ok(Self {
+                    file,
+                    path: lock,
+                    tidy: None,
+                })
             }
             Err(TryLockError::WouldBlock) => {
                 let holder = std::fs::read_to_string(&lock).unwrap_or_default();
@@ -110,21 +161,32 @@ impl OutputLock {
     pub fn beside(path: &Path, what: &str) -> Result<Self> {
         let mut name = path.file_name().unwrap_or_default().to_os_string();
         name.push(".lock");
-        Self::at(&path.with_file_name(name), path, what)
+        Self::at(&path.with_file_name(name), path, what).map(|(lock, _)| lock)
     }
 
-    fn at(lock: &Path, target: &Path, what: &str) -> Result<Self> {
+    /// Takes the lock file `lock` for `target`; also says whether this call created it.
+    fn at(lock: &Path, target: &Path, what: &str) -> Result<(Self, bool)> {
         let io = |source| ImitationError::Io {
             path: lock.to_path_buf(),
             source,
         };
-        let mut file = OpenOptions::new()
-            .read(true)
-            .write(true)
-            .create(true)
-            .truncate(false)
-            .open(lock)
-            .map_err(io)?;
+        let open = |create_new: bool| {
+            let mut o = OpenOptions::new();
+            o.read(true).write(true);
+            if create_new {
+                o.create_new(true);
+            } else {
+                o.create(true).truncate(false);
+            }
+            o.open(lock)
+        };
+        let (mut file, created) = match open(true) {
+            Ok(f) => (f, true),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                (open(false).map_err(io)?, false)
+            }
+            Err(e) => return Err(io(e)),
+        };
         match file.try_lock() {
             Ok(()) => {}
             Err(TryLockError::WouldBlock) => {
@@ -140,6 +202,7 @@ impl OutputLock {
                     std::thread::sleep(std::time::Duration::from_millis(10));
                 }
                 let holder = holder.trim();
+                // `created` is false here: the holder's file was there first.
                 return Err(ImitationError::Refused {
                     path: target.to_path_buf(),
                     reason: format!(
@@ -161,10 +224,14 @@ impl OutputLock {
         file.seek(SeekFrom::Start(0)).map_err(io)?;
         writeln!(file, "process {} ({what})", std::process::id()).map_err(io)?;
         file.flush().map_err(io)?;
-        Ok(Self {
-            file,
-            path: lock.to_path_buf(),
-        })
+        Ok((
+            Self {
+                file,
+                path: lock.to_path_buf(),
+                tidy: None,
+            },
+            created,
+        ))
     }
 
     /// The lock file.
@@ -219,6 +286,17 @@ impl Drop for Turn {
 
 impl Drop for OutputLock {
     fn drop(&mut self) {
+        // A fresh start that did not go ahead: remove what taking the lock created, the
+        // lock file while still holding it (another writer that opened it meanwhile was
+        // refused: every whole-folder lock is a try-lock), then the folder if it is empty.
+        if let Some(t) = self.tidy.take() {
+            if t.created_file {
+                let _ = std::fs::remove_file(&self.path);
+            }
+            if t.created_dir {
+                let _ = std::fs::remove_dir(&t.dir);
+            }
+        }
         let _ = self.file.unlock();
     }
 }
@@ -298,6 +376,44 @@ mod tests {
             "{waited:?}"
         );
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_fresh_start_that_does_not_go_ahead_leaves_the_folder_as_it_found_it() {
+        let root = std::env::temp_dir().join(format!("lanekeep-fresh-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        // A missing folder: created for the lock, and gone again with it.
+        let new = root.join("new");
+        let lock = OutputLock::fresh_folder(&new, "lanekeep experiment").unwrap();
+        assert!(new.join(LOCK_FILE).is_file());
+        drop(lock);
+        assert!(!new.exists());
+        // A folder of someone else's files: the lock file goes, the files stay.
+        let used = root.join("used");
+        std::fs::create_dir_all(&used).unwrap();
+        std::fs::write(used.join("notes.txt"), "mine").unwrap();
+        drop(OutputLock::fresh_folder(&used, "lanekeep sweep plan").unwrap());
+        let names: Vec<_> = std::fs::read_dir(&used)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, ["notes.txt"]);
+        // A lock file that was there before stays; a kept start keeps what it made.
+        let earlier = root.join("earlier");
+        drop(OutputLock::folder(&earlier, "lanekeep experiment").unwrap());
+        drop(OutputLock::fresh_folder(&earlier, "lanekeep experiment").unwrap());
+        assert!(earlier.join(LOCK_FILE).is_file());
+        let kept = root.join("kept");
+        let mut lock = OutputLock::fresh_folder(&kept, "lanekeep experiment").unwrap();
+        lock.keep();
+        drop(lock);
+        assert!(kept.join(LOCK_FILE).is_file());
+        // Refused while another holds it: nothing of the holder's is removed.
+        let held = OutputLock::folder(&root.join("held"), "lanekeep experiment").unwrap();
+        assert!(OutputLock::fresh_folder(&root.join("held"), "lanekeep experiment").is_err());
+        assert!(held.path().is_file());
+        drop(held);
+        let _ = std::fs::remove_dir_all(&root);
     }
 
     #[test]

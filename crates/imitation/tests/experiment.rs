@@ -685,13 +685,12 @@ fn the_test_track_under_another_name_is_no_training_track() {
         err.contains("tracks.train[1]") && err.contains("is the test track"),
         "{err}"
     );
-    // The failed start wrote nothing but its lock: a corrected retry into the same folder
-    // is not refused.
-    let left: Vec<String> = std::fs::read_dir(&out)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    assert_eq!(left, vec![lanekeep_imitation::LOCK_FILE.to_string()]);
+    // The failed start leaves no trace: the folder it created for its lock is gone again.
+    assert!(!out.exists(), "{} is left behind", out.display());
+    // Into a folder that was there: it stays, empty, so a corrected retry is not refused.
+    std::fs::create_dir_all(&out).unwrap();
+    assert!(run_experiment(&out, &cfg, Mode::Fresh, &quiet()).is_err());
+    assert_eq!(std::fs::read_dir(&out).unwrap().count(), 0);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

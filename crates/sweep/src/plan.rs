@@ -252,7 +252,8 @@ impl Plan {
     /// folder, the sweep file and `sweep.json`, last. Everything is checked before the
     /// first file is written.
     pub fn write(&self, spec: &SweepSpec, dir: &Path) -> Result<()> {
-        let _lock = lanekeep_imitation::OutputLock::folder(dir, "lanekeep sweep plan")?;
+        // Until the first file is written, a refusal leaves the folder as it was found.
+        let mut lock = lanekeep_imitation::OutputLock::fresh_folder(dir, "lanekeep sweep plan")?;
         if !lanekeep_imitation::is_empty_folder(dir)? {
             return Err(SweepError::Refused {
                 path: dir.to_path_buf(),
@@ -270,6 +271,7 @@ impl Plan {
             .collect();
         let inputs: Vec<&Path> = inputs.iter().map(|p| p.as_path()).collect();
         lanekeep_imitation::check_apart(dir, &inputs, "sweep folder")?;
+        lock.keep();
         for c in &self.cells {
             plan_experiment(
                 &self.cell_dir(dir, c.id),

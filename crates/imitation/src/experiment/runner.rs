@@ -344,7 +344,7 @@ pub fn plan_experiment(dir: &Path, cfg: &ExperimentConfig) -> Result<()> {
     let tracks = cfg.track_paths();
     let inputs: Vec<&Path> = tracks.iter().map(|p| p.as_path()).collect();
     crate::paths::check_apart(dir, &inputs, "experiment folder")?;
-    let _lock = OutputLock::folder(dir, "lanekeep sweep plan")?;
+    let mut lock = OutputLock::fresh_folder(dir, "lanekeep sweep plan")?;
     if !crate::paths::is_empty_folder(dir)? {
         return Err(ImitationError::Refused {
             path: dir.to_path_buf(),
@@ -352,6 +352,7 @@ pub fn plan_experiment(dir: &Path, cfg: &ExperimentConfig) -> Result<()> {
         });
     }
     load_tracks(cfg)?;
+    lock.keep();
     write_atomic(&ExperimentDir(dir).config(), cfg.to_toml().as_bytes())?;
     write_json_atomic(&ExperimentDir(dir).identity(), &Identity::of(cfg))?;
     Ok(())
@@ -385,15 +386,14 @@ pub fn run_experiment(
         });
     }
     let layout = ExperimentDir(dir);
-    let (_folder, _part) = match part {
+    // A fresh start's lock leaves no trace if the start is refused or fails before its
+    // first file (`keep` below).
+    let (mut folder, _part) = match part {
         Part::All => (
-            OutputLock::folder(
-                dir,
-                match mode {
-                    Mode::Fresh => "lanekeep experiment",
-                    Mode::Resume => "lanekeep experiment --resume",
-                },
-            )?,
+            match mode {
+                Mode::Fresh => OutputLock::fresh_folder(dir, "lanekeep experiment")?,
+                Mode::Resume => OutputLock::folder(dir, "lanekeep experiment --resume")?,
+            },
             None,
         ),
         Part::Base | Part::Algorithm(_) => {
@@ -463,6 +463,7 @@ pub fn run_experiment(
     let tracks = load_tracks(cfg)?;
     let adapter = adapter_name(&tracks[0].track, cfg.sight())?;
     if mode == Mode::Fresh {
+        folder.keep();
         write_atomic(&ExperimentDir(dir).config(), cfg.to_toml().as_bytes())?;
         write_json_atomic(&ExperimentDir(dir).identity(), &Identity::of(cfg))?;
     }
