@@ -2,7 +2,9 @@
 //! inside what a command writes, taken before anything there is read or deleted and held
 //! until the command ends. The kernel drops the lock when the holder exits, however it
 //! exits (kill -9 included), so a lock left by a dead process never blocks anyone; the
-//! file itself stays and names the last holder's process id, which the error quotes.
+//! file itself stays and names the last holder's process id, which the error quotes
+//! (but for a fresh start that did not go ahead, [`OutputLock::fresh_folder`], which
+//! removes the file it created).
 
 use std::fs::{File, OpenOptions, TryLockError};
 use std::io::{Read, Seek, SeekFrom, Write};
@@ -202,7 +204,7 @@ impl OutputLock {
                     std::thread::sleep(std::time::Duration::from_millis(10));
                 }
                 let holder = holder.trim();
-                // `created` is false here: the holder's file was there first.
+                // The file is the holder's now, whoever created it: it stays.
                 return Err(ImitationError::Refused {
                     path: target.to_path_buf(),
                     reason: format!(
