@@ -14,8 +14,7 @@
 //! decision and an uneven split of the cameras (9 runs on 2 cores). Nor does one
 //! submission for several cameras help lavapipe (`lanekeep bench render`: batched model
 //! inputs are slower per frame than single ones). `lanekeep bench loop` measures both
-//! loops side by side (2026-12-17, 2 cores: 207-209x real time one run per core, 200-204x
-//! in lockstep).
+//! loops side by side (figures: docs/performance.md and the CHANGELOG).
 
 use lanekeep_policy::PilotNet;
 use lanekeep_render::Image;

@@ -66,7 +66,7 @@ pub(crate) fn refuse_derived(table: &toml::Table) -> std::result::Result<(), Con
 
 /// Drops the fields of [`DERIVED`] from the TOML `table` of a config that an experiment
 /// folder saved, where they are no user's setting: lanekeep wrote a `[train] seed` into
-/// every saved config before 2026-12-24 and never read it. Says whether one was there.
+/// every saved config of earlier versions and never read it. Says whether one was there.
 pub(crate) fn drop_derived(table: &mut toml::Table) -> bool {
     let mut dropped = false;
     for (section, key, _) in DERIVED {
