@@ -206,20 +206,19 @@ pub fn policy(args: &PolicyBenchArgs) -> Result<()> {
             net.predict(one)?;
             b1.push(t0.elapsed().as_secs_f64() * 1e3);
         }
-        let sixteen = &frames[..16 * FRAME_BYTES];
-        let mut b16 = Vec::new();
-        for _ in 0..args.repeat.max(1) * 3 {
-            let t0 = Instant::now();
-            net.predict(sixteen)?;
-            b16.push(16.0 / t0.elapsed().as_secs_f64());
-        }
-        let fifty = &frames[..50 * FRAME_BYTES];
-        let mut b50 = Vec::new();
-        for _ in 0..args.repeat.max(1) * 2 {
-            let t0 = Instant::now();
-            net.predict(fifty)?;
-            b50.push(50.0 / t0.elapsed().as_secs_f64());
-        }
+        // Images per second of one batch of `batch` frames, `times` times.
+        let rates = |batch: usize, times: usize| -> Result<Vec<f64>> {
+            let frames = &frames[..batch * FRAME_BYTES];
+            (0..times)
+                .map(|_| {
+                    let t0 = Instant::now();
+                    net.predict(frames)?;
+                    Ok(batch as f64 / t0.elapsed().as_secs_f64())
+                })
+                .collect()
+        };
+        let b16 = rates(16, args.repeat.max(1) * 3)?;
+        let b50 = rates(50, args.repeat.max(1) * 2)?;
         let t0 = Instant::now();
         diagonal_fisher(
             &net,
