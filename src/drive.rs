@@ -57,8 +57,8 @@ pub struct DriveArgs {
     #[arg(long, value_enum, default_value_t = crate::render_cmd::BackendArg::Auto)]
     pub backend: crate::render_cmd::BackendArg,
     /// The world the camera sees (the policy and --frames).
-    #[arg(long, value_enum, default_value_t = crate::render_cmd::WorldArg::Varied)]
-    pub world: crate::render_cmd::WorldArg,
+    #[command(flatten)]
+    pub world: crate::render_cmd::WorldArgs,
     /// Camera config for the policy and --frames (TOML: height_m, forward_m, pitch_deg, fov_y_deg, width, height,
     /// supersample, ...); the defaults otherwise.
     #[arg(long)]

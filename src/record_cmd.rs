@@ -41,8 +41,8 @@ pub struct RecordArgs {
     #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
     pub backend: BackendArg,
     /// The world the camera sees.
-    #[arg(long, value_enum, default_value_t = crate::render_cmd::WorldArg::Varied)]
-    pub world: crate::render_cmd::WorldArg,
+    #[command(flatten)]
+    pub world: crate::render_cmd::WorldArgs,
     /// Camera config (TOML: height_m, forward_m, pitch_deg, fov_y_deg, width, height,
     /// supersample, ...); the defaults otherwise.
     #[arg(long)]

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use lanekeep_render::{Backend, CameraPose, Renderer, SceneConfig, World, preprocess};
+use lanekeep_render::{Backend, CameraPose, Renderer, SceneConfig, preprocess};
 use lanekeep_report::write_atomic;
 use lanekeep_track::Track;
 
@@ -35,21 +35,38 @@ impl From<BackendArg> for Backend {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum WorldArg {
-    /// VBS3-like country: varied asphalt, verges, terrain, vegetation, shadows.
+    /// VBS3-like country: varied asphalt, verges, terrain, vegetation, shadows, relief.
     Varied,
     /// The world as lanekeep drew it first: one asphalt, one grass, flat.
     Clean,
 }
 
-impl WorldArg {
+/// The world options of the commands that render (`render`, `drive`, `record`).
+#[derive(Debug, Clone, Copy, Args)]
+pub struct WorldArgs {
+    /// Which world.
+    #[arg(long, value_enum, default_value_t = WorldArg::Varied)]
+    pub world: WorldArg,
+    /// Amplitude of the varied world's relief, metres (0: flat ground under the road; the
+    /// clean world is always flat); the varied world's default otherwise.
+    #[arg(long)]
+    pub relief: Option<f64>,
+    /// Length of the relief's shortest wave, metres; the varied world's default otherwise.
+    #[arg(long)]
+    pub relief_wavelength: Option<f64>,
+}
+
+impl WorldArgs {
     /// The scene of this world with the default dressing and light.
     pub fn scene(self) -> SceneConfig {
-        SceneConfig {
-            kind: match self {
-                WorldArg::Varied => World::Varied,
-                WorldArg::Clean => World::Clean,
+        let d = SceneConfig::default();
+        match self.world {
+            WorldArg::Varied => SceneConfig {
+                relief_m: self.relief.unwrap_or(d.relief_m),
+                relief_wavelength_m: self.relief_wavelength.unwrap_or(d.relief_wavelength_m),
+                ..d
             },
-            ..SceneConfig::default()
+            WorldArg::Clean => SceneConfig::clean(),
         }
     }
 }
@@ -72,9 +89,8 @@ pub struct RenderArgs {
     /// Graphics backend.
     #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
     pub backend: BackendArg,
-    /// Which world.
-    #[arg(long, value_enum, default_value_t = WorldArg::Varied)]
-    pub world: WorldArg,
+    #[command(flatten)]
+    pub world: WorldArgs,
     /// Camera config (TOML: height_m, forward_m, pitch_deg, fov_y_deg, width, height,
     /// supersample, ...); the defaults otherwise.
     #[arg(long)]

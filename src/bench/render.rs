@@ -45,6 +45,13 @@ pub struct RenderBenchArgs {
     /// process, and report the paired ratios (the side-by-side comparison of two worlds).
     #[arg(long, value_enum)]
     pub against: Option<crate::render_cmd::WorldArg>,
+    /// Amplitude of the varied world's relief, metres, in both worlds measured (the clean
+    /// one is always flat); the varied world's default otherwise.
+    #[arg(long)]
+    pub relief: Option<f64>,
+    /// Length of the relief's shortest wave, metres; the varied world's default otherwise.
+    #[arg(long)]
+    pub relief_wavelength: Option<f64>,
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
@@ -115,7 +122,13 @@ pub fn render(args: &RenderBenchArgs) -> Result<()> {
         ..CameraConfig::default()
     };
     let make = |world: crate::render_cmd::WorldArg| -> Result<Renderer> {
-        let mut r = Renderer::new(&track, &cam, &world.scene(), args.backend.into())?;
+        let scene = crate::render_cmd::WorldArgs {
+            world,
+            relief: args.relief,
+            relief_wavelength: args.relief_wavelength,
+        }
+        .scene();
+        let mut r = Renderer::new(&track, &cam, &scene, args.backend.into())?;
         r.set_shading(args.shading.into());
         Ok(r)
     };

@@ -222,6 +222,35 @@ fn a_saved_config_without_an_expert_section_reads_as_the_pure_pursuit_it_ran_wit
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// A config saved before the relief existed names the varied world without `relief_m`: it
+/// saw flat ground and loads (to report, to resume) as that, while a user's config without
+/// the field gets the varied world's default.
+#[test]
+fn a_saved_varied_world_without_a_relief_reads_as_the_flat_ground_it_ran_on() {
+    let dir = std::env::temp_dir().join(format!("lanekeep-cfg-relief-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text: String = tiny_text()
+        .lines()
+        .filter(|l| !l.starts_with("relief_m"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    assert!(text.contains("[world]\nkind = \"varied\"\n"));
+    let old = dir.join("config.toml");
+    std::fs::write(&old, &text).unwrap();
+    let saved = ExperimentConfig::load_saved(&old).unwrap();
+    assert_eq!(saved.world.kind, lanekeep_render::World::Varied);
+    assert_eq!(saved.world.relief_m, 0.0);
+    let user = ExperimentConfig::load(&old).unwrap();
+    assert_eq!(user.world.relief_m, lanekeep_render::DEFAULT_RELIEF_M);
+    // A saved relief is kept.
+    std::fs::write(&old, text.replace("[world]\n", "[world]\nrelief_m = 2.5\n")).unwrap();
+    assert_eq!(
+        ExperimentConfig::load_saved(&old).unwrap().world.relief_m,
+        2.5
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 proptest::proptest! {
     #![proptest_config(proptest::prelude::ProptestConfig::with_cases(128))]
 
@@ -229,7 +258,7 @@ proptest::proptest! {
     /// naming the file; never a panic.
     #[test]
     fn any_value_for_any_field_loads_or_fails_cleanly(
-        field in 0usize..17,
+        field in 0usize..18,
         value in proptest::prop_oneof![
             proptest::prelude::any::<i64>().prop_map(|v| v.to_string()),
             proptest::prelude::any::<f64>().prop_map(|v| format!("{v:?}")),
@@ -257,6 +286,7 @@ proptest::proptest! {
             ("world", "haze_m"),
             ("world", "tree_spacing_m"),
             ("world", "sun_elevation_deg"),
+            ("world", "relief_m"),
         ][field];
         if let Err(e) = load(&with(table, key, &value)) {
             proptest::prop_assert!(e.contains("mem/exp.toml"), "{}", e);

@@ -601,6 +601,17 @@ impl Renderer {
             self.bind_group = g;
             self.uniform_slots = u64::from(n);
         }
+        // Callers pose the camera as if the ground were flat; the scene puts it on its own.
+        let grounded: Vec<CameraPose>;
+        let poses = if self.scene_chunks.relief.is_some() {
+            grounded = poses
+                .iter()
+                .map(|p| self.scene_chunks.on_ground(p))
+                .collect();
+            &grounded[..]
+        } else {
+            poses
+        };
         let view_projs: Vec<Mat4> = poses.iter().map(|p| proj.mul(&p.view())).collect();
         let frustums: Vec<Option<Frustum>> = view_projs
             .iter()

@@ -26,6 +26,7 @@ pub mod order;
 mod pavement;
 pub mod preprocess;
 mod props;
+mod relief;
 pub mod run_out;
 pub mod scene;
 mod shadow;
@@ -39,7 +40,7 @@ pub use gpu::{Backend, Drawing, Renderer, Shading};
 pub use preprocess::{Image, box_downsample, crop_below_horizon, preprocess, resize};
 pub use run_out::run_out_length;
 pub use scene::{
-    Chunk, GROUP_TRIANGLES, Group, PAINT_HEIGHT_M, Scene, SceneConfig, build_scene,
-    build_scene_seen_from,
+    Chunk, DEFAULT_RELIEF_M, GROUP_TRIANGLES, Group, MAX_RELIEF_M, PAINT_HEIGHT_M, Scene,
+    SceneConfig, build_scene, build_scene_seen_from,
 };
 pub use world::World;

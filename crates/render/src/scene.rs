@@ -3,7 +3,11 @@
 use lanekeep_track::Track;
 use serde::{Deserialize, Serialize};
 
+use std::sync::Arc;
+
+use crate::camera::CameraPose;
 use crate::frustum::Frustum;
+use crate::relief::Relief;
 use crate::run_out::{run_out_length, run_out_points};
 use crate::world::{World, build_varied};
 
@@ -20,6 +24,13 @@ pub struct Vertex {
     /// 0 plain, 1 grass, 2 asphalt, 3 paint.
     pub material: f32,
 }
+
+/// The varied world's relief amplitude by default, metres.
+pub const DEFAULT_RELIEF_M: f64 = 0.0;
+/// The largest relief amplitude accepted, metres.
+pub const MAX_RELIEF_M: f64 = 10.0;
+/// The relief's shortest wavelength by default, metres.
+pub const DEFAULT_RELIEF_WAVELENGTH_M: f64 = 190.0;
 
 /// Scene dressing and light (defaults: the thesis's sunny, unobstructed view, in the
 /// varied world).
@@ -40,6 +51,12 @@ pub struct SceneConfig {
     pub sun_azimuth_deg: f64,
     /// Distance at which haze hides about 63 % of a colour, metres.
     pub haze_m: f64,
+    /// Amplitude of the varied world's relief, metres (0: flat ground under the road; see
+    /// the varied world's documentation). The clean world is flat whatever this says.
+    pub relief_m: f64,
+    /// Length of the relief's shortest wave, metres (the others are 1.42 and 2 times as
+    /// long): shorter waves dip and crest more often, and more steeply for one amplitude.
+    pub relief_wavelength_m: f64,
 }
 
 impl Default for SceneConfig {
@@ -52,6 +69,8 @@ impl Default for SceneConfig {
             sun_elevation_deg: 55.0,
             sun_azimuth_deg: 200.0,
             haze_m: 900.0,
+            relief_m: DEFAULT_RELIEF_M,
+            relief_wavelength_m: DEFAULT_RELIEF_WAVELENGTH_M,
         }
     }
 }
@@ -86,6 +105,13 @@ impl SceneConfig {
         within("sun_elevation_deg", self.sun_elevation_deg, 5.0, 90.0)?;
         within("sun_azimuth_deg", self.sun_azimuth_deg, -360.0, 360.0)?;
         within("haze_m", self.haze_m, 10.0, 1.0e6)?;
+        within("relief_m", self.relief_m, 0.0, MAX_RELIEF_M)?;
+        within(
+            "relief_wavelength_m",
+            self.relief_wavelength_m,
+            40.0,
+            5000.0,
+        )?;
         Ok(())
     }
 
@@ -94,6 +120,7 @@ impl SceneConfig {
     pub fn clean() -> Self {
         Self {
             kind: World::Clean,
+            relief_m: 0.0,
             ..Self::default()
         }
     }
@@ -169,31 +196,35 @@ impl Mesh {
     }
 
     /// An upright prism over the counter-clockwise footprint `corners` from height `z[0]`
-    /// to `z[1]`: its top and four sides (the bottom is never seen).
-    /// A top above `eye_m`, which no camera looks down on, is left out.
+    /// to `z[1]` above the ground's `lift` at each corner: its top and four sides (the
+    /// bottom is never seen). A top above `eye_m`, which no camera looks down on, is left
+    /// out.
     pub(crate) fn prism(
         &mut self,
         corners: [[f64; 2]; 4],
         z: [f64; 2],
+        lift: [f64; 4],
         color: [f32; 3],
         eye_m: f64,
     ) {
         let c = corners.map(|p| [p[0] as f32, p[1] as f32]);
         let top = z[1] <= eye_m;
-        let [z0, z1] = z.map(|h| h as f32);
+        let at = |k: usize, h: f64| (h + lift[k]) as f32;
         if top {
-            self.quad(c.map(|p| [p[0], p[1], z1]), UP, color, 0.0);
+            let p = [0, 1, 2, 3].map(|k| [c[k][0], c[k][1], at(k, z[1])]);
+            self.quad(p, UP, color, 0.0);
         }
         for i in 0..4 {
-            let (a, b) = (c[i], c[(i + 1) % 4]);
+            let j = (i + 1) % 4;
+            let (a, b) = (c[i], c[j]);
             let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
             let l = dx.hypot(dy).max(1e-9);
             self.quad(
                 [
-                    [a[0], a[1], z0],
-                    [b[0], b[1], z0],
-                    [b[0], b[1], z1],
-                    [a[0], a[1], z1],
+                    [a[0], a[1], at(i, z[0])],
+                    [b[0], b[1], at(j, z[0])],
+                    [b[0], b[1], at(j, z[1])],
+                    [a[0], a[1], at(i, z[1])],
                 ],
                 [dy / l, -dx / l, 0.0],
                 color,
@@ -376,12 +407,29 @@ pub struct Scene {
     pub chunks: Vec<Chunk>,
     /// The chunks' triangle groups, in index order.
     pub groups: Vec<Group>,
+    /// The ground's relief, which the camera follows (none: flat).
+    pub(crate) relief: Option<Arc<Relief>>,
 }
 
 /// Length of route per chunk, metres.
 const CHUNK_M: f64 = 40.0;
 
 impl Scene {
+    /// `pose`, given as if the ground were flat (a car's camera at its height above z = 0,
+    /// level or tilted with the body), on this scene's ground: lifted by the relief under
+    /// the eye and turned to the slope there. Unchanged where the ground is flat.
+    pub fn on_ground(&self, pose: &CameraPose) -> CameraPose {
+        match &self.relief {
+            Some(r) => r.pose(pose),
+            None => *pose,
+        }
+    }
+
+    /// The ground's height at (x, y), metres (0 where it is flat).
+    pub fn ground_height(&self, x: f64, y: f64) -> f64 {
+        self.relief.as_ref().map_or(0.0, |r| r.lift(x, y))
+    }
+
     pub(crate) fn close_chunk(&mut self, first: usize, always: bool) {
         let count = self.mesh.indices.len() - first;
         if count == 0 {

@@ -22,7 +22,7 @@ pub(crate) const FLAT_M: f64 = 28.5;
 const RISE_M: f64 = 45.0;
 /// The relief fades back to flat between these distances from the road (the ground plane
 /// beyond is flat), metres.
-const FADE_M: [f64; 2] = [60.0, 85.0];
+pub(crate) const FADE_M: [f64; 2] = [60.0, 85.0];
 /// Tallest hill, metres.
 const AMPLITUDE_M: f64 = 4.5;
 /// Side of the buckets that index the road's centre-line points, metres.
@@ -43,7 +43,7 @@ fn lattice(seed: u64, i: i64, j: i64) -> f64 {
     ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
 }
 
-fn smooth(t: f64) -> f64 {
+pub(crate) fn smooth(t: f64) -> f64 {
     let t = t.clamp(0.0, 1.0);
     t * t * (3.0 - 2.0 * t)
 }

@@ -10,17 +10,20 @@
 //! scene's seed mixed with the track's name), so a track looks the same on every run and
 //! two tracks do not look alike.
 
+use std::sync::Arc;
+
 use lanekeep_track::Track;
 use serde::{Deserialize, Serialize};
 
 use crate::pavement::Pavement;
 use crate::props::{Prism, Site};
+use crate::relief::Relief;
 use crate::run_out::run_out_length;
 use crate::scene::{
     GRASS, Mesh, PAINT, Scene, SceneConfig, UP, chunk_bounds, road_stations, sun_direction,
 };
 use crate::shadow::{clip_box, prism_shadow};
-use crate::terrain::{CELL_M, FLOOR_M, RoadIndex, Terrain};
+use crate::terrain::{CELL_M, FADE_M, FLOOR_M, RoadIndex, Terrain};
 
 /// The world's kind.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -66,6 +69,20 @@ const VERGE_M: f64 = 6.5;
 /// the chords sag under 2 cm even at a 30 m radius, which no 200x66 input resolves.
 const TURN_DEG: f64 = 4.0;
 
+/// Length of the slabs a shadow is cut into on a relief, metres: short enough that its
+/// triangles follow the field as closely as the road's own beneath it.
+const SHADOW_SLAB_M: f64 = 2.0;
+/// Mixed into the world's seed for the relief's field.
+const RELIEF_SALT: u64 = 0x7E11_EF00;
+
+/// The height `f(x, y)` added to a vertex at (x, y) (0 on flat ground).
+type Lift<'a> = &'a dyn Fn(f64, f64) -> f64;
+
+/// `z` lifted by `lift` at (x, y), as a vertex position.
+fn lifted(x: f64, y: f64, z: f32, lift: Lift) -> [f32; 3] {
+    [x as f32, y as f32, (f64::from(z) + lift(x, y)) as f32]
+}
+
 /// FNV-1a of a track's name: mixed into the scene's seed so that each track has its own
 /// world.
 fn name_hash(name: &str) -> u64 {
@@ -78,40 +95,50 @@ fn scale(c: [f32; 3], k: [f32; 3]) -> [f32; 3] {
     [c[0] * k[0], c[1] * k[1], c[2] * k[2]]
 }
 
-/// A band along the road between lateral offsets `lat(s)` (ascending), coloured per vertex
-/// by `color(s, outer)`; a vertex at a station takes the colour of the quad's side of it,
-/// so a change of stretch at a station is sharp.
-fn band(
-    m: &mut Mesh,
-    track: &Track,
-    ss: &[f64],
-    lat: impl Fn(f64) -> [f64; 2],
-    z: f32,
-    color: impl Fn(f64, bool) -> [f32; 3],
-    material: f32,
-) {
-    for w in ss.windows(2) {
-        if w[1] <= w[0] {
-            continue;
+/// Where the road's bands are laid: the track, and the ground's lift under them.
+#[derive(Clone, Copy)]
+struct Lay<'a> {
+    track: &'a Track,
+    lift: Lift<'a>,
+}
+
+impl Lay<'_> {
+    /// A band along the road between lateral offsets `lat(s)` (ascending), `z` above the
+    /// ground, coloured per vertex by `color(s, outer)`; a vertex at a station takes the colour
+    /// of the quad's side of it, so a change of stretch at a station is sharp.
+    fn band(
+        self,
+        m: &mut Mesh,
+        ss: &[f64],
+        lat: impl Fn(f64) -> [f64; 2],
+        z: f32,
+        color: impl Fn(f64, bool) -> [f32; 3],
+        material: f32,
+    ) {
+        let (track, lift) = (self.track, self.lift);
+        for w in ss.windows(2) {
+            if w[1] <= w[0] {
+                continue;
+            }
+            let (a, b) = (w[0], w[1]);
+            let eps = 1e-6 * (b - a);
+            let (la, lb) = (lat(a), lat(b));
+            let p = |s: f64, l: f64| {
+                let (x, y) = track.offset_point(s, l);
+                lifted(x, y, z, lift)
+            };
+            m.quad_colors(
+                [p(a, la[1]), p(a, la[0]), p(b, lb[0]), p(b, lb[1])],
+                UP,
+                [
+                    color(a + eps, true),
+                    color(a + eps, false),
+                    color(b - eps, false),
+                    color(b - eps, true),
+                ],
+                material,
+            );
         }
-        let (a, b) = (w[0], w[1]);
-        let eps = 1e-6 * (b - a);
-        let (la, lb) = (lat(a), lat(b));
-        let p = |s: f64, l: f64| {
-            let (x, y) = track.offset_point(s, l);
-            [x as f32, y as f32, z]
-        };
-        m.quad_colors(
-            [p(a, la[1]), p(a, la[0]), p(b, lb[0]), p(b, lb[1])],
-            UP,
-            [
-                color(a + eps, true),
-                color(a + eps, false),
-                color(b - eps, false),
-                color(b - eps, true),
-            ],
-            material,
-        );
     }
 }
 
@@ -137,6 +164,20 @@ pub(crate) fn build_varied(track: &Track, cfg: &SceneConfig, far_m: f64, eye_m: 
     let road = track.road();
     let half = 0.5 * road.road_width_m;
     let index = RoadIndex::new(track, scene_end);
+    let relief = (cfg.relief_m > 0.0).then(|| {
+        Arc::new(Relief::new(
+            seed ^ RELIEF_SALT,
+            cfg.relief_m,
+            cfg.relief_wavelength_m,
+            RoadIndex::new(track, scene_end),
+        ))
+    });
+    // Everything but the terrain lies within the relief's unfaded reach of the road.
+    let near = |x: f64, y: f64| relief.as_ref().map_or(0.0, |r| r.near(x, y));
+    let lay = Lay { track, lift: &near };
+    let sink = relief.as_ref().map_or(0.0, |r| r.sink());
+    // A camera may stand as high above an object's foot as the relief rises.
+    let eye_m = eye_m + relief.as_ref().map_or(0.0, |r| r.highest());
     let terrain = Terrain::new(seed, half);
     let pave = Pavement::new(seed, half, scene_end);
     let props = Site {
@@ -152,7 +193,14 @@ pub(crate) fn build_varied(track: &Track, cfg: &SceneConfig, far_m: f64, eye_m: 
     .place();
 
     let bounds = chunk_bounds(track, scene_end);
-    let cells = terrain_cells(track, &index, &terrain, &bounds, scene_end);
+    let cells = terrain_cells(
+        track,
+        &index,
+        &terrain,
+        relief.is_some(),
+        &bounds,
+        scene_end,
+    );
     let mut stations = road_stations(track, TURN_DEG);
     stations.extend(pave.joints());
     stations.sort_by(f64::total_cmp);
@@ -163,16 +211,22 @@ pub(crate) fn build_varied(track: &Track, cfg: &SceneConfig, far_m: f64, eye_m: 
     let lane = track.right_lane_offset().abs();
     let sun = sun_direction(cfg).map(f64::from);
     let shade = Shade {
-        track,
+        lay,
+        slab_m: relief.as_ref().map(|_| SHADOW_SLAB_M),
         pave: &pave,
         half,
         edge: e,
         line: lw,
         dash: [mk.dash_m, mk.dash_m + mk.gap_m],
     };
+    // The flat ground beside the road is sunk under the road's layers on a relief.
     let grass_at = |x: f64, y: f64| {
         let d = index.distance(x, y);
-        (terrain.height(x, y, d), scale(GRASS, terrain.tint(x, y, d)))
+        let h = terrain.height(x, y, d);
+        let ground = relief.as_ref().map_or(0.0, |r| {
+            r.lift(x, y) - if h <= FLOOR_M { sink } else { 0.0 }
+        });
+        (h + ground, scale(GRASS, terrain.tint(x, y, d)))
     };
 
     for (k, &(a, b)) in bounds.iter().enumerate() {
@@ -204,10 +258,16 @@ pub(crate) fn build_varied(track: &Track, cfg: &SceneConfig, far_m: f64, eye_m: 
             let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
             m.quad_colors(p, n.map(|v| v / l), corners.map(|c| c.1), GRASS_NOISE);
         }
-        // The bands off the paved width and on it take every second or third station:
-        // they are flat and lie on or under the road's own edges, so their chords do not
-        // show, and triangles are most of a frame's cost on a software rasterizer.
-        let (ss2, ss3) = (every(&ss, 2), every(&ss, 4));
+        // The bands off the paved width and on it take every second or fourth station on
+        // flat ground: they lie on or under the road's own edges, so their chords do not
+        // show, and triangles are most of a frame's cost on a software rasterizer. On a
+        // relief every band takes every station, so that layers a few millimetres apart
+        // interpolate the field between the same arc lengths and do not cross.
+        let (ss2, ss3) = if relief.is_some() {
+            (ss.clone(), ss.clone())
+        } else {
+            (every(&ss, 2), every(&ss, 4))
+        };
         for side in [1.0, -1.0] {
             // Verge: the grass's own colour at its outer edge, where it meets the ground;
             // its inner edge lies under the shoulder.
@@ -228,7 +288,7 @@ pub(crate) fn build_varied(track: &Track, cfg: &SceneConfig, far_m: f64, eye_m: 
                     scale(GRASS, pave.verge(side, s))
                 }
             };
-            band(m, track, &ss3, lat, VERGE_Z, verge, GRASS_NOISE);
+            lay.band(m, &ss3, lat, VERGE_Z, verge, GRASS_NOISE);
             let lat = |s: f64| {
                 let w = half + pave.shoulder(side, s);
                 if side > 0.0 {
@@ -238,32 +298,16 @@ pub(crate) fn build_varied(track: &Track, cfg: &SceneConfig, far_m: f64, eye_m: 
                 }
             };
             let gravel = |s: f64, _| GRAVEL.map(|c| c * pave.gravel(side, s));
-            band(m, track, &ss2, lat, SHOULDER_Z, gravel, ASPHALT_NOISE);
+            lay.band(m, &ss2, lat, SHOULDER_Z, gravel, ASPHALT_NOISE);
         }
         let asphalt = |s: f64, _| ASPHALT.map(|c| c * pave.asphalt(s));
-        band(
-            m,
-            track,
-            &ss,
-            |_| [-half, half],
-            ROAD_Z,
-            asphalt,
-            ASPHALT_NOISE,
-        );
+        lay.band(m, &ss, |_| [-half, half], ROAD_Z, asphalt, ASPHALT_NOISE);
         for run in runs(&ss2, |s| pave.worn(s)) {
             for centre in [-lane, lane] {
                 for wheel in [-0.8, 0.8] {
                     let l = centre + wheel;
                     let dark = |s: f64, _| ASPHALT.map(|c| c * 0.91 * pave.asphalt(s));
-                    band(
-                        m,
-                        track,
-                        &run,
-                        |_| [l - 0.2, l + 0.2],
-                        WEAR_Z,
-                        dark,
-                        ASPHALT_NOISE,
-                    );
+                    lay.band(m, &run, |_| [l - 0.2, l + 0.2], WEAR_Z, dark, ASPHALT_NOISE);
                 }
             }
         }
@@ -274,30 +318,13 @@ pub(crate) fn build_varied(track: &Track, cfg: &SceneConfig, far_m: f64, eye_m: 
             for p in list.iter().filter(|p| p.s[0] >= a && p.s[0] < b) {
                 let tone = |s: f64, _| ASPHALT.map(|c| c * p.tone * pave.asphalt(s));
                 let mid = 0.5 * (p.s[0] + p.s[1]);
-                band(
-                    m,
-                    track,
-                    &[p.s[0], mid, p.s[1]],
-                    |_| p.lat,
-                    z,
-                    tone,
-                    material,
-                );
+                lay.band(m, &[p.s[0], mid, p.s[1]], |_| p.lat, z, tone, material);
             }
         }
         let paint = |s: f64, _| PAINT.map(|c| c * pave.paint(s));
-        band(
+        lay.band(m, &ss, |_| [e - lw, e + lw], PAINT_Z, paint, PAINT_MATERIAL);
+        lay.band(
             m,
-            track,
-            &ss,
-            |_| [e - lw, e + lw],
-            PAINT_Z,
-            paint,
-            PAINT_MATERIAL,
-        );
-        band(
-            m,
-            track,
             &ss,
             |_| [-e - lw, -e + lw],
             PAINT_Z,
@@ -308,15 +335,7 @@ pub(crate) fn build_varied(track: &Track, cfg: &SceneConfig, far_m: f64, eye_m: 
         let mut s = (a / period).ceil() * period;
         while s < b {
             let end = (s + mk.dash_m).min(scene_end);
-            band(
-                m,
-                track,
-                &[s, end],
-                |_| [-lw, lw],
-                PAINT_Z,
-                paint,
-                PAINT_MATERIAL,
-            );
+            lay.band(m, &[s, end], |_| [-lw, lw], PAINT_Z, paint, PAINT_MATERIAL);
             s += period;
         }
         let here: Vec<&Prism> = props.iter().filter(|p| p.s >= a && p.s < b).collect();
@@ -326,16 +345,27 @@ pub(crate) fn build_varied(track: &Track, cfg: &SceneConfig, far_m: f64, eye_m: 
             shade.cast(m, &outline, object[0].s);
         }
         for p in &here {
-            m.prism(p.corners, p.z, p.color, eye_m);
+            // On a relief, an object standing on the flat ground reaches below the sunk
+            // terrain, and each corner follows the ground under it.
+            let z = if relief.is_some() && p.z[0] <= FLOOR_M {
+                [p.z[0] - sink - 0.1, p.z[1]]
+            } else {
+                p.z
+            };
+            let lift = p.corners.map(|c| near(c[0], c[1]));
+            m.prism(p.corners, z, lift, p.color, eye_m);
         }
         sc.close_chunk(first, false);
     }
+    sc.relief = relief;
     sc
 }
 
 /// Lays shadows on the varied world's flat surfaces (see [`crate::shadow`]).
 struct Shade<'a> {
-    track: &'a Track,
+    lay: Lay<'a>,
+    /// The length of the slabs a shadow is cut into along the road (none: whole).
+    slab_m: Option<f64>,
     pave: &'a Pavement,
     half: f64,
     /// Edge-line offset and half width of a line, metres.
@@ -374,7 +404,7 @@ impl Shade<'_> {
         let road: Vec<[f64; 2]> = outline
             .iter()
             .map(|p| {
-                let f = proj.project(self.track, p[0], p[1], 0.0);
+                let f = proj.project(self.lay.track, p[0], p[1], 0.0);
                 [f.s, f.lateral_from_centre]
             })
             .collect();
@@ -478,15 +508,39 @@ impl Shade<'_> {
             z,
             material,
         } = at;
-        let part = clip_box(road, s, lat);
+        let Some(slab) = self.slab_m else {
+            self.polygon(m, &clip_box(road, s, lat), z, material, color);
+            return;
+        };
+        let (lo, hi) = road.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| {
+            (lo.min(p[0]), hi.max(p[0]))
+        });
+        let (lo, hi) = (lo.max(s[0]), hi.min(s[1]));
+        let mut k = (lo / slab).floor() * slab;
+        while k < hi {
+            let cut = [k.max(lo), (k + slab).min(hi)];
+            self.polygon(m, &clip_box(road, cut, lat), z, material, color);
+            k += slab;
+        }
+    }
+
+    /// The convex polygon `part` (arc length, lateral offset) at height `z`, shaded.
+    fn polygon(
+        &self,
+        m: &mut Mesh,
+        part: &[[f64; 2]],
+        z: f32,
+        material: f32,
+        color: &dyn Fn(f64, f64) -> [f32; 3],
+    ) {
         if part.len() < 3 {
             return;
         }
         let points: Vec<[f32; 3]> = part
             .iter()
             .map(|p| {
-                let (x, y) = self.track.offset_point(p[0], p[1]);
-                [x as f32, y as f32, z]
+                let (x, y) = self.lay.track.offset_point(p[0], p[1]);
+                lifted(x, y, z, self.lay.lift)
             })
             .collect();
         let colors: Vec<[f32; 3]> = part.iter().map(|p| color(p[0], p[1])).collect();
@@ -525,13 +579,14 @@ fn runs(ss: &[f64], keep: impl Fn(f64) -> bool) -> Vec<Vec<f64>> {
     out
 }
 
-/// The terrain's raised cells, as lattice coordinates, for each chunk of `bounds`: a cell
-/// goes with the chunk of the road nearest its centre, and only cells with a vertex above
-/// the flat floor are kept (the ground plane is the rest).
+/// The terrain's cells, as lattice coordinates, for each chunk of `bounds`: a cell goes
+/// with the chunk of the road nearest its centre, and only cells with a vertex off the flat
+/// ground plane are kept (raised by a hill, or within the reach of a `relief`).
 fn terrain_cells(
     track: &Track,
     index: &RoadIndex,
     terrain: &Terrain,
+    relief: bool,
     bounds: &[(f64, f64)],
     end: f64,
 ) -> Vec<Vec<(i64, i64)>> {
@@ -550,7 +605,8 @@ fn terrain_cells(
         .flat_map(|j| (i0..=i1).map(move |i| (i, j)))
         .map(|(i, j)| {
             let (x, y) = (i as f64 * CELL_M, j as f64 * CELL_M);
-            terrain.height(x, y, index.distance(x, y)) > FLOOR_M
+            let d = index.distance(x, y);
+            terrain.height(x, y, d) > FLOOR_M || (relief && d < FADE_M[1])
         })
         .collect();
     let at = |i: i64, j: i64| raised[(j - j0) as usize * width + (i - i0) as usize];
@@ -592,6 +648,7 @@ fn morton(i: i64, j: i64) -> u64 {
 
 #[cfg(test)]
 mod tests {
+    use std::collections::HashMap;
     use std::path::Path;
 
     use super::*;
@@ -701,6 +758,143 @@ mod tests {
                 }
             }
             assert!(raised > 1000, "{name}: {raised} raised triangles");
+        }
+    }
+
+    /// The flat-lying triangles of a scene (no object's side), indexed by 2 m cells of
+    /// their footprints, for asking what lies on top at a point.
+    struct Surfaces<'a> {
+        cells: HashMap<(i64, i64), Vec<[&'a Vertex; 3]>>,
+    }
+
+    const SURFACE_CELL_M: f64 = 2.0;
+
+    impl<'a> Surfaces<'a> {
+        fn of(sc: &'a Scene) -> Self {
+            let mut cells: HashMap<(i64, i64), Vec<[&Vertex; 3]>> = HashMap::new();
+            for t in triangles(sc) {
+                let g = geometric_normal(t);
+                let l = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+                if l == 0.0 || g[2] / l < 0.5 {
+                    continue;
+                }
+                let xs = t.map(|v| f64::from(v.position[0]));
+                let ys = t.map(|v| f64::from(v.position[1]));
+                let c = |v: f64| (v / SURFACE_CELL_M).floor() as i64;
+                let (x0, x1) = (
+                    c(xs.iter().copied().fold(f64::MAX, f64::min)),
+                    c(xs.iter().copied().fold(f64::MIN, f64::max)),
+                );
+                let (y0, y1) = (
+                    c(ys.iter().copied().fold(f64::MAX, f64::min)),
+                    c(ys.iter().copied().fold(f64::MIN, f64::max)),
+                );
+                if (x1 - x0 + 1) * (y1 - y0 + 1) > 10_000 {
+                    continue; // the ground plane, under everything
+                }
+                for i in x0..=x1 {
+                    for j in y0..=y1 {
+                        cells.entry((i, j)).or_default().push(t);
+                    }
+                }
+            }
+            Self { cells }
+        }
+
+        /// The topmost triangle over (x, y) and its height there.
+        fn top(&self, x: f64, y: f64) -> Option<(f64, &'a Vertex)> {
+            let key = (
+                (x / SURFACE_CELL_M).floor() as i64,
+                (y / SURFACE_CELL_M).floor() as i64,
+            );
+            let mut best: Option<(f64, &Vertex)> = None;
+            for t in self.cells.get(&key)? {
+                let p = t.map(|v| v.position.map(f64::from));
+                let d = (p[1][1] - p[2][1]) * (p[0][0] - p[2][0])
+                    + (p[2][0] - p[1][0]) * (p[0][1] - p[2][1]);
+                if d == 0.0 {
+                    continue;
+                }
+                let a =
+                    ((p[1][1] - p[2][1]) * (x - p[2][0]) + (p[2][0] - p[1][0]) * (y - p[2][1])) / d;
+                let b =
+                    ((p[2][1] - p[0][1]) * (x - p[2][0]) + (p[0][0] - p[2][0]) * (y - p[2][1])) / d;
+                let c = 1.0 - a - b;
+                if a < 0.0 || b < 0.0 || c < 0.0 {
+                    continue;
+                }
+                let z = a * p[0][2] + b * p[1][2] + c * p[2][2];
+                if best.is_none_or(|(bz, _)| z > bz) {
+                    best = Some((z, t[0]));
+                }
+            }
+            best
+        }
+    }
+
+    #[test]
+    fn on_a_relief_the_layers_keep_their_order_and_the_terrain_stays_under_the_road() {
+        // Seen from above at points across the road and its verges, the topmost surface is
+        // the one that belongs there: asphalt (or a patch, a crack, paint or a shadow on
+        // them) on the paved width, never the shoulder's gravel or grass; the verge's own
+        // flat band beside it, never the terrain under it.
+        for name in ["train1", "test"] {
+            let t = track(name);
+            let cfg = SceneConfig {
+                relief_m: 8.0,
+                ..SceneConfig::default()
+            };
+            let sc = build_scene(&t, &cfg, 300.0);
+            assert!(sc.relief.is_some());
+            let surfaces = Surfaces::of(&sc);
+            let index = RoadIndex::new(&t, t.length());
+            let half = 0.5 * t.road().road_width_m;
+            let (mut paved, mut verge) = (0, 0);
+            let mut s = 1.0;
+            while s < t.length() - 1.0 {
+                for k in 0..=16 {
+                    let lat = -half + 0.1 + (2.0 * half - 0.2) * f64::from(k) / 16.0;
+                    let (x, y) = t.offset_point(s, lat);
+                    let (z, v) = surfaces.top(x, y).expect("a surface over the road");
+                    let ground = sc.ground_height(x, y);
+                    assert!(
+                        (z - ground).abs() < 0.05,
+                        "{name} at {s:.1}/{lat:.2}: {z} over {ground}"
+                    );
+                    let asphalt_like = v.color[2] >= 0.99 * v.color[0];
+                    let ok =
+                        v.material == PAINT_MATERIAL || (v.material != GRASS_NOISE && asphalt_like);
+                    assert!(
+                        ok,
+                        "{name} at s {s:.1}, lateral {lat:.2}: {v:?} on top of the road"
+                    );
+                    paved += 1;
+                }
+                for side in [1.0, -1.0] {
+                    for k in 0..4 {
+                        let lat = side * (half + 0.4 + 0.5 * f64::from(k));
+                        let (x, y) = t.offset_point(s, lat);
+                        if index
+                            .nearest(x, y, 20.0)
+                            .is_none_or(|(_, at)| (at - s).abs() > 2.0)
+                        {
+                            continue; // another stretch of road is nearer
+                        }
+                        let (_, v) = surfaces.top(x, y).expect("a surface beside the road");
+                        let ok = v.normal == UP || v.normal == SHADED;
+                        assert!(
+                            ok,
+                            "{name} at s {s:.1}, lateral {lat:.2}: the terrain {v:?} over the verge"
+                        );
+                        verge += 1;
+                    }
+                }
+                s += 3.0;
+            }
+            assert!(
+                paved > 5000 && verge > 2000,
+                "{name}: {paved} paved, {verge} verge points"
+            );
         }
     }
 }

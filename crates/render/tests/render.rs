@@ -378,9 +378,16 @@ fn identity_cases() -> impl Iterator<Item = (Track, Renderer, Vec<CameraPose>)> 
     ]
     .into_iter()
     .flat_map(|t| {
-        // Both worlds: the varied one draws with back-face culling and its shadows are
-        // geometry of the scene, and both must keep every identity.
-        [SceneConfig::clean(), SceneConfig::default()].map(|world| {
+        // Both worlds, the varied one on a steep, short relief too: the varied one draws
+        // with back-face culling, its shadows are geometry of the scene, a relief lifts
+        // the geometry and tilts the camera (culling must still keep what a lifted view
+        // sees), and every one must keep every identity.
+        let relief = SceneConfig {
+            relief_m: 3.0,
+            relief_wavelength_m: 60.0,
+            ..SceneConfig::default()
+        };
+        [SceneConfig::clean(), SceneConfig::default(), relief].map(|world| {
             let cam = CameraConfig::default();
             let r = Renderer::new(&t, &cam, &world, Backend::Auto).unwrap();
             let poses = poses_along(&t, &cam, 120);

@@ -549,6 +549,7 @@ impl ExperimentConfig {
     /// ground), so that every figure taken then can be rerun.
     pub fn clean(mut self) -> Self {
         self.world.kind = World::Clean;
+        self.world.relief_m = 0.0;
         self.expert = ExpertConfig {
             kind: lanekeep_sim::ExpertKind::PurePursuit,
             ..self.expert

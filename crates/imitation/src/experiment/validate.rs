@@ -94,7 +94,8 @@ pub(crate) fn drop_derived_json(config: &mut serde_json::Value) {
 /// it predates them: a config saved without an `[expert]` section was driven by the bare
 /// pure-pursuit expert, lanekeep's only one then (the default is now the human model),
 /// and one without a `[world]` section saw the clean world (the default is now the varied
-/// one). Says whether anything was added.
+/// one), and a `[world]` without `relief_m` saw flat ground (the varied world's default now
+/// has a relief). Says whether anything was added.
 pub(crate) fn fill_legacy(table: &mut toml::Table) -> bool {
     let mut added = false;
     for (section, kind) in [("expert", "pure_pursuit"), ("world", "clean")] {
@@ -106,8 +107,17 @@ pub(crate) fn fill_legacy(table: &mut toml::Table) -> bool {
         table.insert(section.into(), toml::Value::Table(t));
         added = true;
     }
+    if let Some(world) = table.get_mut("world").and_then(toml::Value::as_table_mut)
+        && !world.contains_key(RELIEF)
+    {
+        world.insert(RELIEF.into(), toml::Value::Float(0.0));
+        added = true;
+    }
     added
 }
+
+/// The world's field that earlier folders lack (see [`fill_legacy`]).
+const RELIEF: &str = "relief_m";
 
 /// [`fill_legacy`] for the config inside a folder's identity (JSON).
 pub(crate) fn fill_legacy_json(config: &mut serde_json::Value) {
@@ -127,6 +137,13 @@ pub(crate) fn fill_legacy_json(config: &mut serde_json::Value) {
             serde_json::to_value(lanekeep_render::SceneConfig::clean())
                 .unwrap_or(serde_json::Value::Null),
         );
+    }
+    if let Some(world) = o
+        .get_mut("world")
+        .and_then(serde_json::Value::as_object_mut)
+        && !world.contains_key(RELIEF)
+    {
+        world.insert(RELIEF.into(), serde_json::json!(0.0));
     }
 }
 
