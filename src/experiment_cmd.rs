@@ -88,16 +88,20 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
             .build_global()
             .context("cannot start worker threads")?;
     }
-    let (cfg, dir, mode) = if let Some(dir) = &args.resume {
+    // Where the config came from, named by every error of the run.
+    let (cfg, dir, mode, source) = if let Some(dir) = &args.resume {
         let path = lanekeep_imitation::experiment::ExperimentDir(dir).config();
         let cfg = ExperimentConfig::load_saved(&path)
             .with_context(|| format!("cannot resume {}", dir.display()))?;
-        (cfg, dir.clone(), Mode::Resume)
+        let source = path.display().to_string();
+        (cfg, dir.clone(), Mode::Resume, source)
     } else {
-        let mut cfg = match (&args.config, &args.preset) {
-            (Some(path), _) => ExperimentConfig::load(path)?,
+        let (mut cfg, source) = match (&args.config, &args.preset) {
+            (Some(path), _) => (ExperimentConfig::load(path)?, path.display().to_string()),
             (None, preset) => {
-                ExperimentConfig::preset(preset.as_deref().unwrap_or("quick"), &repo_root())?
+                let name = preset.as_deref().unwrap_or("quick");
+                let source = format!("preset {name}");
+                (ExperimentConfig::preset(name, &repo_root())?, source)
             }
         };
         if args.clean {
@@ -114,13 +118,13 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
                 .collect::<Result<_>>()?;
         }
         if let Err(e) = cfg.validate() {
-            bail!("invalid experiment: {e}");
+            bail!("invalid experiment ({source}): {e}");
         }
         let dir = args.out.clone().unwrap_or_else(|| fresh_dir(&cfg.name));
         if let Some(config) = &args.config {
             lanekeep_imitation::check_apart(&dir, &[config], "experiment folder")?;
         }
-        (cfg, dir, Mode::Fresh)
+        (cfg, dir, Mode::Fresh, source)
     };
     eprintln!(
         "experiment {:?} (seed {}) into {}: {} algorithms x up to {} iterations, {} runs per track",
@@ -140,7 +144,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     };
     let t0 = std::time::Instant::now();
     let results = run_experiment(&dir, &cfg, mode, &opts)
-        .with_context(|| format!("experiment in {}", dir.display()))?;
+        .with_context(|| format!("experiment in {} (config {source})", dir.display()))?;
     bars.finish();
     let written = lanekeep_report::write_report(&dir)
         .with_context(|| format!("report of {}", dir.display()))?;

@@ -297,3 +297,27 @@ fn finite_but_absurd_sizes_are_refused_at_load() {
     assert!(!out.exists(), "a refused start writes nothing");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn an_error_inside_a_run_names_the_config_it_came_from() {
+    // A learning rate no training survives: the base model's training diverges inside the
+    // run, long after the config was read, and the error still says which config.
+    let dir = tmp("diverged");
+    let repo = common::repo();
+    let text = std::fs::read_to_string(repo.join("assets/experiments/tiny.toml"))
+        .unwrap()
+        .replace("\"../../", &format!("\"{}/", repo.display()))
+        .replace("[train]\n", "[train]\nlearning_rate = 1e30\n");
+    let config = dir.join("wild.toml");
+    std::fs::write(&config, text).unwrap();
+    let out = dir.join("exp");
+    let e = fails(&[
+        "experiment",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(e.contains("diverged"), "{e}");
+    assert!(e.contains(&format!("config {}", config.display())), "{e}");
+}
