@@ -335,12 +335,14 @@ pub fn run(args: &DriveArgs) -> Result<()> {
         })
         .collect();
     write_json(&args.out.join("runs.json"), &rows)?;
+    let mut written = Vec::new();
     for (&(t, r), rec) in jobs.iter().zip(&records) {
         let path = traj_dir.join(format!("{}-run{r}.csv", tracks[t].stem));
         write_atomic(
             &path,
             lanekeep_sim::trajectory_csv(&rec.trajectory).as_bytes(),
         )?;
+        written.push(path);
     }
     for (t, nt) in tracks.iter().enumerate() {
         let paths: Vec<MapPath> = jobs
@@ -365,15 +367,13 @@ pub fn run(args: &DriveArgs) -> Result<()> {
             )),
             ..MapOptions::default()
         };
-        write_map(
-            &nt.track,
-            &paths,
-            &opts,
-            &args.out.join(format!("map-{}.png", nt.stem)),
-        )?;
+        let map = args.out.join(format!("map-{}.png", nt.stem));
+        write_map(&nt.track, &paths, &opts, &map)?;
+        written.push(map);
     }
     let table = table_markdown(&tracks, args.runs, &rows);
     write_atomic(&args.out.join("table.md"), table.as_bytes())?;
+    remove_stale_output(&args.out, &written)?;
     crate::output::print_out(&format!(
         "{table}\nwrote {}/ (runs.json, table.md, config.json, trajectories/, map-*.png)\n",
         args.out.display()
@@ -454,6 +454,39 @@ fn drive_with_camera_saving(
         }
     }
     Ok((rec, takeovers))
+}
+
+/// Removes the trajectories and maps an earlier `lanekeep drive` into `dir` wrote that
+/// this one did not rewrite (`written`): a drive of other tracks or fewer runs would
+/// otherwise leave them beside its own, and the folder would hold two drives' output under
+/// one runs.json. The folder lock claimed `dir` as that command's, so these names are its
+/// outputs; anything else stays. Called once this drive's own output is all written, so a
+/// drive that fails leaves the earlier one's files in place.
+fn remove_stale_output(dir: &std::path::Path, written: &[PathBuf]) -> Result<()> {
+    let io = |path: &std::path::Path, source| lanekeep_imitation::ImitationError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    for (folder, prefix, ext) in [
+        (dir.join("trajectories"), "", "csv"),
+        (dir.to_path_buf(), "map-", "png"),
+    ] {
+        if !folder.is_dir() {
+            continue;
+        }
+        for e in std::fs::read_dir(&folder).map_err(|e| io(&folder, e))? {
+            let p = e.map_err(|e| io(&folder, e))?.path();
+            let ours = p.is_file()
+                && p.extension().is_some_and(|e| e == ext)
+                && p.file_name()
+                    .and_then(|n| n.to_str())
+                    .is_some_and(|n| n.starts_with(prefix));
+            if ours && !written.contains(&p) {
+                std::fs::remove_file(&p).map_err(|e| io(&p, e))?;
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The thesis's table 3.1 layout: one row per run, distance driven and finished per track.

@@ -876,3 +876,45 @@ fn bench_json_reports_every_documented_field_consistently() {
     assert_eq!(reference["fragment_entry_point"], "fs_reference");
     positive(&reference, "input_single_fps");
 }
+
+#[test]
+fn a_drive_into_an_earlier_drives_folder_leaves_only_its_own_output() {
+    // Two tracks first, then one: the folder ends up holding the second drive's output
+    // alone (no trajectories or map of the track it did not drive), and a file of the
+    // user's stays.
+    let out = tmp("drive-again");
+    drive(&out, "1");
+    std::fs::write(out.join("notes.txt"), "mine").unwrap();
+    let o = out.to_str().unwrap();
+    ok(&[
+        "drive",
+        "--driver",
+        "expert",
+        "--track",
+        "tests/fixtures/short_straight.toml",
+        "--runs",
+        "1",
+        "--out",
+        o,
+    ]);
+    let mut files: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .chain(std::fs::read_dir(out.join("trajectories")).unwrap())
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n != ".lanekeep.lock")
+        .collect();
+    files.sort();
+    assert_eq!(
+        files,
+        [
+            "config.json",
+            "map-short_straight.png",
+            "notes.txt",
+            "runs.json",
+            "short_straight-run1.csv",
+            "table.md",
+            "trajectories"
+        ]
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
