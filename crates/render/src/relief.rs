@@ -37,6 +37,8 @@ const WAVES: [(f64, f64); 3] = [(0.4, 1.0), (0.35, 1.42), (0.25, 2.0)];
 /// Height of the lowest ground, metres: enough that terrain sunk by [`Relief::sink`] stays
 /// above the ground plane.
 const BASE_M: f64 = 0.35;
+/// How far the road's chords may lie from the field, metres.
+const CHORD_M: f64 = 0.01;
 /// Spacing of the camera's slope estimate (a central difference), metres.
 const SLOPE_STEP_M: f64 = 0.5;
 
@@ -115,15 +117,25 @@ impl Relief {
     /// a terrain cell's triangle can rise above the field it interpolates (its diagonal's
     /// chord over the field's largest curvature), plus a margin.
     pub(crate) fn sink(&self) -> f64 {
-        // A wave w (1 + sin(k.x)) / 2 curves by at most w k^2 / 2.
-        let curvature = self.amplitude_m
+        let diagonal = CELL_M * std::f64::consts::SQRT_2;
+        self.curvature() * diagonal * diagonal / 8.0 + 0.03
+    }
+
+    /// The field's largest curvature (second derivative along any line), per metre: a
+    /// wave w (1 + sin(k.x)) / 2 curves by at most w k^2 / 2.
+    fn curvature(&self) -> f64 {
+        self.amplitude_m
             * self
                 .spectrum
                 .iter()
                 .map(|&(w, k)| w * 0.5 * k * k)
-                .sum::<f64>();
-        let diagonal = CELL_M * std::f64::consts::SQRT_2;
-        curvature * diagonal * diagonal / 8.0 + 0.03
+                .sum::<f64>()
+    }
+
+    /// The spacing of the road's stations on this relief, metres: the chord between two
+    /// stations lies within a centimetre of the field (at most 8 m, the flat road's).
+    pub(crate) fn station_step(&self) -> f64 {
+        (8.0 * CHORD_M / self.curvature()).sqrt().clamp(1.0, 8.0)
     }
 
     /// `pose` on the relief: its whole rig turned about the ground point under the eye

@@ -320,14 +320,15 @@ impl Mesh {
 }
 
 /// Arc lengths for the road mesh: dense where the road bends (a station every
-/// `turn_deg` of heading), sparse on straights (every 8 m).
-pub(crate) fn road_stations(track: &Track, turn_deg: f64) -> Vec<f64> {
+/// `turn_deg` of heading), sparse on straights (every `step_m`, at most 8 m).
+pub(crate) fn road_stations(track: &Track, turn_deg: f64, step_m: f64) -> Vec<f64> {
+    let step_m = step_m.min(8.0);
     let mut out = vec![0.0];
     let mut last_heading = track.point_at(0.0).heading;
     let mut last_s = 0.0;
     for p in track.samples().iter().skip(1) {
         let bent = (p.point.heading - last_heading).abs() > turn_deg.to_radians();
-        if bent || p.s - last_s >= 8.0 || p.s >= track.length() {
+        if bent || p.s - last_s >= step_m || p.s >= track.length() {
             out.push(p.s);
             last_heading = p.point.heading;
             last_s = p.s;
@@ -610,7 +611,7 @@ fn build_clean(track: &Track, cfg: &SceneConfig, far_m: f64) -> Scene {
 
     let road = track.road();
     let half = 0.5 * road.road_width_m;
-    let stations = road_stations(track, 1.5);
+    let stations = road_stations(track, 1.5, 8.0);
     let mk = track.markings();
     let e = track.edge_line_offset();
     let lw = 0.5 * mk.line_width_m;

@@ -201,7 +201,9 @@ pub(crate) fn build_varied(track: &Track, cfg: &SceneConfig, far_m: f64, eye_m: 
         &bounds,
         scene_end,
     );
-    let mut stations = road_stations(track, TURN_DEG);
+    // On a relief the road's chords between stations must follow the field too.
+    let step = relief.as_ref().map_or(8.0, |r| r.station_step());
+    let mut stations = road_stations(track, TURN_DEG, step);
     stations.extend(pave.joints());
     stations.sort_by(f64::total_cmp);
     stations.dedup();
@@ -212,7 +214,7 @@ pub(crate) fn build_varied(track: &Track, cfg: &SceneConfig, far_m: f64, eye_m: 
     let sun = sun_direction(cfg).map(f64::from);
     let shade = Shade {
         lay,
-        slab_m: relief.as_ref().map(|_| SHADOW_SLAB_M),
+        relief: relief.is_some(),
         pave: &pave,
         half,
         edge: e,
@@ -364,8 +366,9 @@ pub(crate) fn build_varied(track: &Track, cfg: &SceneConfig, far_m: f64, eye_m: 
 /// Lays shadows on the varied world's flat surfaces (see [`crate::shadow`]).
 struct Shade<'a> {
     lay: Lay<'a>,
-    /// The length of the slabs a shadow is cut into along the road (none: whole).
-    slab_m: Option<f64>,
+    /// Whether the ground has a relief (shadows are then cut into slabs along the road
+    /// and stop at the verge's edge).
+    relief: bool,
     pave: &'a Pavement,
     half: f64,
     /// Edge-line offset and half width of a line, metres.
@@ -424,12 +427,16 @@ impl Shade<'_> {
             let v = pave.verge(side, s);
             scale(GRASS, [0, 1, 2].map(|k| v[k] + (1.0 - v[k]) * t))
         };
+        // On a relief the terrain beyond the verge is sunk below it: a shadow there would
+        // hang above the grass, so grass shadows stop at the verge's edge.
+        let verge = self.half + VERGE_M;
+        let grass_lat = if self.relief { [-verge, verge] } else { all };
         self.piece(
             m,
             &road,
             Piece {
                 s: all,
-                lat: all,
+                lat: grass_lat,
                 z: SHADE_GRASS_Z,
                 material: GRASS_NOISE,
             },
@@ -508,10 +515,11 @@ impl Shade<'_> {
             z,
             material,
         } = at;
-        let Some(slab) = self.slab_m else {
+        if !self.relief {
             self.polygon(m, &clip_box(road, s, lat), z, material, color);
             return;
-        };
+        }
+        let slab = SHADOW_SLAB_M;
         let (lo, hi) = road.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| {
             (lo.min(p[0]), hi.max(p[0]))
         });
@@ -837,11 +845,17 @@ mod tests {
         // Seen from above at points across the road and its verges, the topmost surface is
         // the one that belongs there: asphalt (or a patch, a crack, paint or a shadow on
         // them) on the paved width, never the shoulder's gravel or grass; the verge's own
-        // flat band beside it, never the terrain under it.
-        for name in ["train1", "test"] {
+        // flat band beside it, never the terrain under it; beyond the verge, no shadow
+        // hangs above the lower terrain.
+        // Long waves of a large amplitude, and short steep ones.
+        let reliefs = [(8.0, 190.0), (2.0, 60.0)];
+        for (name, (relief_m, relief_wavelength_m)) in
+            [("train1", reliefs[0]), ("test", reliefs[1])]
+        {
             let t = track(name);
             let cfg = SceneConfig {
-                relief_m: 8.0,
+                relief_m,
+                relief_wavelength_m,
                 ..SceneConfig::default()
             };
             let sc = build_scene(&t, &cfg, 300.0);
@@ -849,7 +863,7 @@ mod tests {
             let surfaces = Surfaces::of(&sc);
             let index = RoadIndex::new(&t, t.length());
             let half = 0.5 * t.road().road_width_m;
-            let (mut paved, mut verge) = (0, 0);
+            let (mut paved, mut verge, mut beyond) = (0, 0, 0);
             let mut s = 1.0;
             while s < t.length() - 1.0 {
                 for k in 0..=16 {
@@ -888,12 +902,30 @@ mod tests {
                         );
                         verge += 1;
                     }
+                    // Beyond the verge the terrain lies lower: no shadow hangs above it.
+                    for k in 0..5 {
+                        let lat = side * (half + VERGE_M + 0.3 + 2.0 * f64::from(k));
+                        let (x, y) = t.offset_point(s, lat);
+                        if index
+                            .nearest(x, y, 40.0)
+                            .is_none_or(|(_, at)| (at - s).abs() > 2.0)
+                        {
+                            continue;
+                        }
+                        if let Some((_, v)) = surfaces.top(x, y) {
+                            assert!(
+                                v.normal != SHADED,
+                                "{name} at s {s:.1}, lateral {lat:.2}: a shadow above the terrain"
+                            );
+                            beyond += 1;
+                        }
+                    }
                 }
                 s += 3.0;
             }
             assert!(
-                paved > 5000 && verge > 2000,
-                "{name}: {paved} paved, {verge} verge points"
+                paved > 5000 && verge > 2000 && beyond > 2000,
+                "{name}: {paved} paved, {verge} verge, {beyond} beyond points"
             );
         }
     }
