@@ -541,16 +541,33 @@ impl Shade<'_> {
         material: f32,
         color: &dyn Fn(f64, f64) -> [f32; 3],
     ) {
-        if part.len() < 3 {
-            return;
-        }
-        let points: Vec<[f32; 3]> = part
+        let mut part: Vec<[f64; 2]> = part.to_vec();
+        let mut points: Vec<[f32; 3]> = part
             .iter()
             .map(|p| {
                 let (x, y) = self.lay.track.offset_point(p[0], p[1]);
                 lifted(x, y, z, self.lay.lift)
             })
             .collect();
+        if self.relief {
+            // Cut into slabs, an outline gains corners on its straight edges, and the road's
+            // curve bends those edges a little: a corner where the outline, seen from above,
+            // does not turn left would give a fan triangle facing down. Drop such corners
+            // (they lie within millimetres of the edge) until none is left.
+            while let Some(i) = (0..points.len()).find(|&i| {
+                let n = points.len();
+                let at = |k: usize| points[k % n].map(f64::from);
+                let (a, b, c) = (at(i + n - 1), at(i), at(i + 1));
+                let cross = (b[0] - a[0]) * (c[1] - b[1]) - (b[1] - a[1]) * (c[0] - b[0]);
+                n > 2 && cross <= 1e-6
+            }) {
+                points.remove(i);
+                part.remove(i);
+            }
+        }
+        if points.len() < 3 {
+            return;
+        }
         let colors: Vec<[f32; 3]> = part.iter().map(|p| color(p[0], p[1])).collect();
         m.polygon(&points, &colors, SHADED, material);
     }
@@ -708,8 +725,18 @@ mod tests {
         // Back-face culling keeps a triangle whose corners run counter-clockwise as the
         // camera sees them: for the flat surfaces (shadow pieces included, whatever their
         // normal says to the shader) that is from above, for objects' sides from outside.
-        for name in ["train1", "test"] {
-            let sc = build_scene(&track(name), &SceneConfig::default(), 300.0);
+        let relief = SceneConfig {
+            relief_m: 1.5,
+            relief_wavelength_m: 60.0,
+            ..SceneConfig::default()
+        };
+        for (name, cfg) in [
+            ("train1", SceneConfig::default()),
+            ("test", SceneConfig::default()),
+            ("train1", relief),
+            ("test", relief),
+        ] {
+            let sc = build_scene(&track(name), &cfg, 300.0);
             let mut shaded = 0;
             for t in triangles(&sc) {
                 let g = geometric_normal(t);
@@ -730,7 +757,8 @@ mod tests {
     fn nothing_raised_stands_on_any_road() {
         // Hills and objects keep off the paved width of every stretch of road (tracks
         // pass near themselves): every point of every triangle raised above the road's
-        // layers lies farther than the half width from every centre line.
+        // layers (above the ground's relief, where there is one) lies farther than the half
+        // width from every centre line.
         for name in ["train1", "train2", "test"] {
             let t = track(name);
             let half = 0.5 * t.road().road_width_m;
@@ -754,7 +782,7 @@ mod tests {
                     mid(p[2], p[0]),
                     c,
                 ];
-                if p.iter().any(|q| q[2] > 0.05) {
+                if p.iter().any(|q| q[2] > sc.ground_height(q[0], q[1]) + 0.05) {
                     raised += 1;
                     for q in points {
                         let d = index.distance(q[0], q[1]);
