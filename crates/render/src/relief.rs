@@ -22,7 +22,10 @@
 //! Triangles interpolate the field linearly between their corners, so layers drawn from
 //! different vertices could cross where the field curves: the road's bands share their
 //! stations when the relief is on, shadows are cut into short slabs, and the terrain is
-//! sunk below the road by more than its cells' chords can rise ([`Relief::sink`]).
+//! sunk below the road by more than its cells' chords can rise ([`Relief::sink`]). Not yet
+//! the layers on the asphalt: they interpolate the field between their own vertices, which
+//! the road's triangles depart from by centimetres on a short relief, so in places they
+//! sink under it (docs/camera.md); the presets keep the relief off.
 
 use std::f64::consts::TAU;
 use std::fmt;
@@ -34,9 +37,9 @@ use crate::terrain::{CELL_M, FADE_M, RoadIndex, smooth};
 /// The field's waves: (weight, wavelength as a multiple of the shortest); the weights sum
 /// to 1.
 const WAVES: [(f64, f64); 3] = [(0.4, 1.0), (0.35, 1.42), (0.25, 2.0)];
-/// Height of the lowest ground, metres: enough that terrain sunk by [`Relief::sink`] stays
-/// above the ground plane.
-const BASE_M: f64 = 0.35;
+/// Height of the lowest ground above the terrain sunk under it, metres: the sunk terrain
+/// stays above the ground plane (which would otherwise show through it).
+const CLEARANCE_M: f64 = 0.05;
 /// How far the road's chords may lie from the field, metres.
 const CHORD_M: f64 = 0.01;
 /// Spacing of the camera's slope estimate (a central difference), metres.
@@ -46,6 +49,8 @@ const SLOPE_STEP_M: f64 = 0.5;
 pub(crate) struct Relief {
     seed: u64,
     amplitude_m: f64,
+    /// Height of the field's lowest ground, metres.
+    base_m: f64,
     /// Per wave: weight, wave vector (x, y, radians per metre) and phase.
     waves: [(f64, [f64; 2], f64); 3],
     /// Per wave: weight and wavenumber (radians per metre).
@@ -72,13 +77,16 @@ impl Relief {
             let angle = TAU * rng.next();
             (w, [k * angle.cos(), k * angle.sin()], TAU * rng.next())
         });
-        Self {
+        let mut relief = Self {
             seed,
             amplitude_m,
+            base_m: 0.0,
             waves,
             spectrum,
             index,
-        }
+        };
+        relief.base_m = relief.sink() + CLEARANCE_M;
+        relief
     }
 
     /// The field at (x, y) before its fade: valid for points within `FADE_M[0]` of the
@@ -89,7 +97,7 @@ impl Relief {
             .iter()
             .map(|&(w, k, phase)| w * 0.5 * (1.0 + (k[0] * x + k[1] * y + phase).sin()))
             .sum();
-        BASE_M + self.amplitude_m * waves
+        self.base_m + self.amplitude_m * waves
     }
 
     /// The ground's lift at (x, y), anywhere: [`Self::near`] faded out between
@@ -110,7 +118,7 @@ impl Relief {
 
     /// The highest the field reaches above the ground plane, metres.
     pub(crate) fn highest(&self) -> f64 {
-        BASE_M + self.amplitude_m
+        self.base_m + self.amplitude_m
     }
 
     /// How far the flat terrain beside the road is sunk below the field, metres: more than
@@ -200,7 +208,9 @@ mod tests {
             let z = r.lift(x, 0.0);
             lo = lo.min(z);
             hi = hi.max(z);
-            assert!((BASE_M..=r.highest()).contains(&z), "{z} at {x}");
+            assert!((r.base_m..=r.highest()).contains(&z), "{z} at {x}");
+            // The terrain sunk under the road stays above the ground plane.
+            assert!(z - r.sink() > 0.0);
             let grade = (r.lift(x + 1.0, 0.0) - z).abs();
             assert!(grade <= r.steepest(), "a grade of {grade} at {x}");
             // Beyond the fade the ground is the flat plane's.
