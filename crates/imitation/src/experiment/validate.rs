@@ -94,8 +94,9 @@ pub(crate) fn drop_derived_json(config: &mut serde_json::Value) {
 /// it predates them: a config saved without an `[expert]` section was driven by the bare
 /// pure-pursuit expert, lanekeep's only one then (the default is now the human model),
 /// and one without a `[world]` section saw the clean world (the default is now the varied
-/// one), and a `[world]` without `relief_m` saw flat ground (the varied world's default now
-/// has a relief). Says whether anything was added.
+/// one), and a `[world]` without `relief_m` saw flat ground (written in, so that a default
+/// with a relief never changes what such a folder resumes with). Says whether anything was
+/// added.
 pub(crate) fn fill_legacy(table: &mut toml::Table) -> bool {
     let mut added = false;
     for (section, kind) in [("expert", "pure_pursuit"), ("world", "clean")] {
