@@ -151,8 +151,17 @@ impl Relief {
     pub(crate) fn pose(&self, pose: &CameraPose) -> CameraPose {
         let (x, y) = (pose.eye[0], pose.eye[1]);
         let h = SLOPE_STEP_M;
-        let gx = (self.lift(x + h, y) - self.lift(x - h, y)) / (2.0 * h);
-        let gy = (self.lift(x, y + h) - self.lift(x, y - h)) / (2.0 * h);
+        // One road lookup per pose: within the unfaded reach, the field is the lift.
+        let unfaded = self.index.distance(x, y) + h < FADE_M[0];
+        let at = |x: f64, y: f64| {
+            if unfaded {
+                self.near(x, y)
+            } else {
+                self.lift(x, y)
+            }
+        };
+        let gx = (at(x + h, y) - at(x - h, y)) / (2.0 * h);
+        let gy = (at(x, y + h) - at(x, y - h)) / (2.0 * h);
         let l = (gx * gx + gy * gy + 1.0).sqrt();
         let n = [-gx / l, -gy / l, 1.0 / l];
         // The rotation taking up (0, 0, 1) to n, about the horizontal axis up x n.
@@ -171,7 +180,7 @@ impl Relief {
             [0, 1, 2].map(|i| v[i] * cos + kxv[i] * sin + k[i] * kv * (1.0 - cos))
         };
         let up = turn([0.0, 0.0, pose.eye[2]]);
-        let z = self.lift(x, y);
+        let z = at(x, y);
         CameraPose {
             eye: [x + up[0], y + up[1], z + up[2]],
             forward: turn(pose.forward),

@@ -69,6 +69,7 @@ pub(crate) fn noise1(seed: u64, x: f64) -> f64 {
 
 /// Where the road is: its centre line (the route and the run-out past the target),
 /// indexed for nearest-point queries.
+#[derive(Clone)]
 pub(crate) struct RoadIndex {
     buckets: HashMap<(i64, i64), Bucket>,
 }

@@ -169,7 +169,7 @@ pub(crate) fn build_varied(track: &Track, cfg: &SceneConfig, far_m: f64, eye_m: 
             seed ^ RELIEF_SALT,
             cfg.relief_m,
             cfg.relief_wavelength_m,
-            RoadIndex::new(track, scene_end),
+            index.clone(),
         ))
     });
     // Everything but the terrain lies within the relief's unfaded reach of the road.

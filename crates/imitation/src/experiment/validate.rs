@@ -376,3 +376,25 @@ impl ExperimentConfig {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_earlier_world_without_a_relief_is_given_flat_ground_and_a_later_one_kept() {
+        let mut old: toml::Table =
+            toml::from_str("[expert]\nkind = \"human\"\n[world]\nkind = \"varied\"\n").unwrap();
+        assert!(fill_legacy(&mut old));
+        assert_eq!(old["world"]["relief_m"].as_float(), Some(0.0));
+        let mut new: toml::Table = toml::from_str(
+            "[expert]\nkind = \"human\"\n[world]\nkind = \"varied\"\nrelief_m = 1.5\n",
+        )
+        .unwrap();
+        assert!(!fill_legacy(&mut new));
+        assert_eq!(new["world"]["relief_m"].as_float(), Some(1.5));
+        let mut json = serde_json::json!({"expert": {}, "world": {"kind": "varied"}});
+        fill_legacy_json(&mut json);
+        assert_eq!(json["world"]["relief_m"], serde_json::json!(0.0));
+    }
+}
