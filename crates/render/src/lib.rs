@@ -19,6 +19,7 @@
 //! The crate depends on `track` only: callers turn a car pose into a [`CameraPose`].
 
 pub mod camera;
+mod drape;
 pub mod error;
 pub mod frustum;
 mod gpu;

@@ -20,12 +20,9 @@
 //! dynamics by far less than the expert's own spread.
 //!
 //! Triangles interpolate the field linearly between their corners, so layers drawn from
-//! different vertices could cross where the field curves: the road's bands share their
-//! stations when the relief is on, shadows are cut into short slabs, and the terrain is
-//! sunk below the road by more than its cells' chords can rise ([`Relief::sink`]). Not yet
-//! the layers on the asphalt: they interpolate the field between their own vertices, which
-//! the road's triangles depart from by centimetres on a short relief, so in places they
-//! sink under it (docs/camera.md); the presets keep the relief off.
+//! different vertices would cross where the field curves: every layer along the road is
+//! laid on one lattice lifted by the field ([`crate::drape`]), and the terrain beside it is
+//! sunk below the road by more than its cells' chords can rise ([`Relief::sink`]).
 
 use std::f64::consts::TAU;
 use std::fmt;
@@ -40,8 +37,10 @@ const WAVES: [(f64, f64); 3] = [(0.4, 1.0), (0.35, 1.42), (0.25, 2.0)];
 /// Height of the lowest ground above the terrain sunk under it, metres: the sunk terrain
 /// stays above the ground plane (which would otherwise show through it).
 const CLEARANCE_M: f64 = 0.05;
-/// How far the road's chords may lie from the field, metres.
-const CHORD_M: f64 = 0.01;
+/// How far the road's chords may lie from the field, metres: the layers are draped on
+/// the road's own lattice, so this is only how far the road may lie from the ground the
+/// camera and the objects stand on.
+const CHORD_M: f64 = 0.05;
 /// Spacing of the camera's slope estimate (a central difference), metres.
 const SLOPE_STEP_M: f64 = 0.5;
 
@@ -141,7 +140,7 @@ impl Relief {
     }
 
     /// The spacing of the road's stations on this relief, metres: the chord between two
-    /// stations lies within a centimetre of the field (at most 8 m, the flat road's).
+    /// stations lies within `CHORD_M` of the field (at most 8 m, the flat road's).
     pub(crate) fn station_step(&self) -> f64 {
         (8.0 * CHORD_M / self.curvature()).sqrt().clamp(1.0, 8.0)
     }

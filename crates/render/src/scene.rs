@@ -395,8 +395,15 @@ pub struct Group {
 /// one call, so their number costs little.
 pub const GROUP_TRIANGLES: usize = 16;
 
-/// Kept ranges this few indices apart (two groups) are drawn as one: a software
-/// rasterizer spends more on a draw call than on clipping away the few triangles between.
+/// Kept ranges of one chunk this few indices apart (two groups) are drawn as one: a
+/// software rasterizer spends more on a draw call than on clipping away the few triangles
+/// between. Ranges of two chunks are never joined: lavapipe was seen to draw a sub-pixel
+/// sliver at a crest differently when one draw spanned several chunks than when each
+/// chunk was drawn alone (apparently its vertex stage rounds otherwise over a wide index
+/// range), so a view's draws stay within the chunks that [`Drawing::AllAhead`] draws
+/// whole.
+///
+/// [`Drawing::AllAhead`]: crate::Drawing::AllAhead
 const JOIN_GAP: u32 = 6 * GROUP_TRIANGLES as u32;
 
 /// The scene: one mesh, cut into chunks along the route for view culling.
@@ -509,8 +516,9 @@ impl Scene {
 
     /// The index ranges to draw for one view, in order, into `out` (cleared first):
     /// without `view`, every chunk [`Scene::visible`] gives, whole; with it, only their
-    /// groups that reach into the view volume, ranges at most [`JOIN_GAP`] indices apart
-    /// joined into one (with the triangles between, which the view clips away). Either way
+    /// groups that reach into the view volume, ranges of one chunk at most [`JOIN_GAP`]
+    /// indices apart joined into one (with the triangles between, which the view clips
+    /// away). Either way
     /// the triangles that can reach the image are drawn, in the same order.
     pub fn draws(
         &self,
@@ -527,10 +535,12 @@ impl Scene {
                 continue;
             };
             let groups = &self.groups[c.first_group as usize..][..c.group_count as usize];
+            let first = out.len();
             for g in groups.iter().filter(|g| !f.excludes(g.centre, g.radius)) {
                 let r = g.first_index..g.first_index + g.index_count;
+                let open = out.len() > first;
                 match out.last_mut() {
-                    Some(last) if r.start >= last.end && r.start - last.end <= JOIN_GAP => {
+                    Some(last) if open && r.start >= last.end && r.start - last.end <= JOIN_GAP => {
                         last.end = r.end
                     }
                     _ => out.push(r),

@@ -15,6 +15,7 @@ use std::sync::Arc;
 use lanekeep_track::Track;
 use serde::{Deserialize, Serialize};
 
+use crate::drape::{COLUMNS, Drape};
 use crate::pavement::Pavement;
 use crate::props::{Prism, Site};
 use crate::relief::Relief;
@@ -69,9 +70,6 @@ const VERGE_M: f64 = 6.5;
 /// the chords sag under 2 cm even at a 30 m radius, which no 200x66 input resolves.
 const TURN_DEG: f64 = 4.0;
 
-/// Length of the slabs a shadow is cut into on a relief, metres: short enough that its
-/// triangles follow the field as closely as the road's own beneath it.
-const SHADOW_SLAB_M: f64 = 2.0;
 /// Mixed into the world's seed for the relief's field.
 const RELIEF_SALT: u64 = 0x7E11_EF00;
 
@@ -91,15 +89,30 @@ fn name_hash(name: &str) -> u64 {
     })
 }
 
+/// Corners laid on the drape, raised by `z`, as vertex positions.
+fn raised(placed: &[[f64; 3]], z: f32) -> Vec<[f32; 3]> {
+    placed
+        .iter()
+        .map(|p| [p[0] as f32, p[1] as f32, (p[2] + f64::from(z)) as f32])
+        .collect()
+}
+
+/// The colour `t` of the way from `a` to `b`.
+fn mix(a: [f32; 3], b: [f32; 3], t: f32) -> [f32; 3] {
+    [0, 1, 2].map(|k| a[k] + t * (b[k] - a[k]))
+}
+
 fn scale(c: [f32; 3], k: [f32; 3]) -> [f32; 3] {
     [c[0] * k[0], c[1] * k[1], c[2] * k[2]]
 }
 
-/// Where the road's bands are laid: the track, and the ground's lift under them.
+/// Where the road's bands are laid: the track, and the ground's lift under them (on a
+/// relief, the lattice they are all draped on).
 #[derive(Clone, Copy)]
 struct Lay<'a> {
     track: &'a Track,
     lift: Lift<'a>,
+    drape: Option<&'a Drape>,
 }
 
 impl Lay<'_> {
@@ -123,6 +136,31 @@ impl Lay<'_> {
             let (a, b) = (w[0], w[1]);
             let eps = 1e-6 * (b - a);
             let (la, lb) = (lat(a), lat(b));
+            if let Some(drape) = self.drape {
+                // The quad's corner colours, interpolated as the rasterizer would.
+                let at_a = [color(a + eps, false), color(a + eps, true)];
+                let at_b = [color(b - eps, false), color(b - eps, true)];
+                let outline = [[a, la[0]], [b, lb[0]], [b, lb[1]], [a, la[1]]];
+                drape.lay(&outline, &mut |placed, cut| {
+                    let colors: Vec<[f32; 3]> = cut
+                        .iter()
+                        .map(|q| {
+                            let t = ((q[0] - a) / (b - a)).clamp(0.0, 1.0);
+                            let lo = la[0] + t * (lb[0] - la[0]);
+                            let hi = la[1] + t * (lb[1] - la[1]);
+                            let f = if hi > lo {
+                                ((q[1] - lo) / (hi - lo)).clamp(0.0, 1.0)
+                            } else {
+                                0.0
+                            };
+                            let side = |k: usize| mix(at_a[k], at_b[k], t as f32);
+                            mix(side(0), side(1), f as f32)
+                        })
+                        .collect();
+                    m.polygon(&raised(placed, z), &colors, UP, material);
+                });
+                continue;
+            }
             let p = |s: f64, l: f64| {
                 let (x, y) = track.offset_point(s, l);
                 lifted(x, y, z, lift)
@@ -153,6 +191,12 @@ fn inner_limit(track: &Track, side: f64, s: f64) -> f64 {
     }
 }
 
+/// The lateral offset (from the centre line, on side `side`) of the verge's outer edge at
+/// `s`: `VERGE_M` beyond the paved edge, less on the inside of a tight bend.
+fn verge_outer(track: &Track, half: f64, side: f64, s: f64) -> f64 {
+    (half + VERGE_M).min(inner_limit(track, side, s)).max(half)
+}
+
 /// The varied world's scene (see [`World::Varied`]).
 pub(crate) fn build_varied(track: &Track, cfg: &SceneConfig, far_m: f64, eye_m: f64) -> Scene {
     let mut sc = Scene::default();
@@ -174,7 +218,6 @@ pub(crate) fn build_varied(track: &Track, cfg: &SceneConfig, far_m: f64, eye_m: 
     });
     // Everything but the terrain lies within the relief's unfaded reach of the road.
     let near = |x: f64, y: f64| relief.as_ref().map_or(0.0, |r| r.near(x, y));
-    let lay = Lay { track, lift: &near };
     let sink = relief.as_ref().map_or(0.0, |r| r.sink());
     // A camera may stand as high above an object's foot as the relief rises.
     let eye_m = eye_m + relief.as_ref().map_or(0.0, |r| r.highest());
@@ -205,16 +248,47 @@ pub(crate) fn build_varied(track: &Track, cfg: &SceneConfig, far_m: f64, eye_m: 
     let step = relief.as_ref().map_or(8.0, |r| r.station_step());
     let mut stations = road_stations(track, TURN_DEG, step);
     stations.extend(pave.joints());
+    if relief.is_some() {
+        // The run-out's road follows the field as closely as the route's.
+        let n = (run_out / step).ceil();
+        stations.extend((1..n as usize).map(|k| track.length() + k as f64 * run_out / n));
+    }
     stations.sort_by(f64::total_cmp);
     stations.dedup();
     let mk = track.markings();
     let e = track.edge_line_offset();
     let lw = 0.5 * mk.line_width_m;
     let lane = track.right_lane_offset().abs();
+    // On a relief every layer along the road is draped on one lattice (see
+    // `crate::drape`), whose rows are every station and every chunk's ends.
+    let drape = relief.is_some().then(|| {
+        let mut rows = stations.clone();
+        rows.extend(bounds.iter().flat_map(|&(a, b)| [a, b]));
+        rows.sort_by(f64::total_cmp);
+        rows.dedup();
+        // The edge lines' inner edges are columns too, so that each line is a cell of its
+        // own rather than cut by the paved cell's diagonal.
+        let line = (e - lw).clamp(0.1 * half, 0.9 * half);
+        let columns = |s: f64| -> [f64; COLUMNS] {
+            [
+                -verge_outer(track, half, -1.0, s),
+                -half,
+                -line,
+                line,
+                half,
+                verge_outer(track, half, 1.0, s),
+            ]
+        };
+        Drape::new(track, rows, columns, &near)
+    });
+    let lay = Lay {
+        track,
+        lift: &near,
+        drape: drape.as_ref(),
+    };
     let sun = sun_direction(cfg).map(f64::from);
     let shade = Shade {
         lay,
-        relief: relief.is_some(),
         pave: &pave,
         half,
         edge: e,
@@ -263,8 +337,8 @@ pub(crate) fn build_varied(track: &Track, cfg: &SceneConfig, far_m: f64, eye_m: 
         // The bands off the paved width and on it take every second or fourth station on
         // flat ground: they lie on or under the road's own edges, so their chords do not
         // show, and triangles are most of a frame's cost on a software rasterizer. On a
-        // relief every band takes every station, so that layers a few millimetres apart
-        // interpolate the field between the same arc lengths and do not cross.
+        // relief every band is cut at each of the drape's rows whatever its own stations,
+        // so each takes every station.
         let (ss2, ss3) = if relief.is_some() {
             (ss.clone(), ss.clone())
         } else {
@@ -274,7 +348,7 @@ pub(crate) fn build_varied(track: &Track, cfg: &SceneConfig, far_m: f64, eye_m: 
             // Verge: the grass's own colour at its outer edge, where it meets the ground;
             // its inner edge lies under the shoulder.
             let lat = |s: f64| {
-                let outer = (half + VERGE_M).min(inner_limit(track, side, s)).max(half);
+                let outer = verge_outer(track, half, side, s);
                 if side > 0.0 {
                     [half, outer]
                 } else {
@@ -291,12 +365,15 @@ pub(crate) fn build_varied(track: &Track, cfg: &SceneConfig, far_m: f64, eye_m: 
                 }
             };
             lay.band(m, &ss3, lat, VERGE_Z, verge, GRASS_NOISE);
+            // The shoulder reaches under the road's edge on flat ground, so that no gap
+            // opens between them; on the drape they share the paved edge's nodes.
+            let under = if relief.is_some() { 0.0 } else { 0.05 };
             let lat = |s: f64| {
                 let w = half + pave.shoulder(side, s);
                 if side > 0.0 {
-                    [half - 0.05, w]
+                    [half - under, w]
                 } else {
-                    [-w, -half + 0.05]
+                    [-w, -half + under]
                 }
             };
             let gravel = |s: f64, _| GRAVEL.map(|c| c * pave.gravel(side, s));
@@ -366,9 +443,6 @@ pub(crate) fn build_varied(track: &Track, cfg: &SceneConfig, far_m: f64, eye_m: 
 /// Lays shadows on the varied world's flat surfaces (see [`crate::shadow`]).
 struct Shade<'a> {
     lay: Lay<'a>,
-    /// Whether the ground has a relief (shadows are then cut into slabs along the road
-    /// and stop at the verge's edge).
-    relief: bool,
     pave: &'a Pavement,
     half: f64,
     /// Edge-line offset and half width of a line, metres.
@@ -428,15 +502,13 @@ impl Shade<'_> {
             scale(GRASS, [0, 1, 2].map(|k| v[k] + (1.0 - v[k]) * t))
         };
         // On a relief the terrain beyond the verge is sunk below it: a shadow there would
-        // hang above the grass, so grass shadows stop at the verge's edge.
-        let verge = self.half + VERGE_M;
-        let grass_lat = if self.relief { [-verge, verge] } else { all };
+        // hang above the grass, so grass shadows stop at the verge's edge (the drape's).
         self.piece(
             m,
             &road,
             Piece {
                 s: all,
-                lat: grass_lat,
+                lat: all,
                 z: SHADE_GRASS_Z,
                 material: GRASS_NOISE,
             },
@@ -515,59 +587,24 @@ impl Shade<'_> {
             z,
             material,
         } = at;
-        if !self.relief {
-            self.polygon(m, &clip_box(road, s, lat), z, material, color);
+        let part = clip_box(road, s, lat);
+        if let Some(drape) = self.lay.drape {
+            drape.lay(&part, &mut |placed, cut| {
+                let colors: Vec<[f32; 3]> = cut.iter().map(|p| color(p[0], p[1])).collect();
+                m.polygon(&raised(placed, z), &colors, SHADED, material);
+            });
             return;
         }
-        let slab = SHADOW_SLAB_M;
-        let (lo, hi) = road.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| {
-            (lo.min(p[0]), hi.max(p[0]))
-        });
-        let (lo, hi) = (lo.max(s[0]), hi.min(s[1]));
-        let mut k = (lo / slab).floor() * slab;
-        while k < hi {
-            let cut = [k.max(lo), (k + slab).min(hi)];
-            self.polygon(m, &clip_box(road, cut, lat), z, material, color);
-            k += slab;
+        if part.len() < 3 {
+            return;
         }
-    }
-
-    /// The convex polygon `part` (arc length, lateral offset) at height `z`, shaded.
-    fn polygon(
-        &self,
-        m: &mut Mesh,
-        part: &[[f64; 2]],
-        z: f32,
-        material: f32,
-        color: &dyn Fn(f64, f64) -> [f32; 3],
-    ) {
-        let mut part: Vec<[f64; 2]> = part.to_vec();
-        let mut points: Vec<[f32; 3]> = part
+        let points: Vec<[f32; 3]> = part
             .iter()
             .map(|p| {
                 let (x, y) = self.lay.track.offset_point(p[0], p[1]);
                 lifted(x, y, z, self.lay.lift)
             })
             .collect();
-        if self.relief {
-            // Cut into slabs, an outline gains corners on its straight edges, and the road's
-            // curve bends those edges a little: a corner where the outline, seen from above,
-            // does not turn left would give a fan triangle facing down. Drop such corners
-            // (they lie within millimetres of the edge) until none is left.
-            while let Some(i) = (0..points.len()).find(|&i| {
-                let n = points.len();
-                let at = |k: usize| points[k % n].map(f64::from);
-                let (a, b, c) = (at(i + n - 1), at(i), at(i + 1));
-                let cross = (b[0] - a[0]) * (c[1] - b[1]) - (b[1] - a[1]) * (c[0] - b[0]);
-                n > 2 && cross <= 1e-6
-            }) {
-                points.remove(i);
-                part.remove(i);
-            }
-        }
-        if points.len() < 3 {
-            return;
-        }
         let colors: Vec<[f32; 3]> = part.iter().map(|p| color(p[0], p[1])).collect();
         m.polygon(&points, &colors, SHADED, material);
     }
@@ -839,12 +876,19 @@ mod tests {
 
         /// The topmost triangle over (x, y) and its height there.
         fn top(&self, x: f64, y: f64) -> Option<(f64, &'a Vertex)> {
+            self.over(x, y)
+                .into_iter()
+                .max_by(|a, b| a.0.total_cmp(&b.0))
+        }
+
+        /// Every triangle over (x, y), with its height there.
+        fn over(&self, x: f64, y: f64) -> Vec<(f64, &'a Vertex)> {
             let key = (
                 (x / SURFACE_CELL_M).floor() as i64,
                 (y / SURFACE_CELL_M).floor() as i64,
             );
-            let mut best: Option<(f64, &Vertex)> = None;
-            for t in self.cells.get(&key)? {
+            let mut all = Vec::new();
+            for t in self.cells.get(&key).into_iter().flatten() {
                 let p = t.map(|v| v.position.map(f64::from));
                 let d = (p[1][1] - p[2][1]) * (p[0][0] - p[2][0])
                     + (p[2][0] - p[1][0]) * (p[0][1] - p[2][1]);
@@ -859,22 +903,35 @@ mod tests {
                 if a < 0.0 || b < 0.0 || c < 0.0 {
                     continue;
                 }
-                let z = a * p[0][2] + b * p[1][2] + c * p[2][2];
-                if best.is_none_or(|(bz, _)| z > bz) {
-                    best = Some((z, t[0]));
-                }
+                all.push((a * p[0][2] + b * p[1][2] + c * p[2][2], t[0]));
             }
-            best
+            all
         }
     }
+
+    /// Every layer's height above the ground, bottom up.
+    const LAYERS: [f32; 11] = [
+        VERGE_Z,
+        SHADE_GRASS_Z,
+        SHOULDER_Z,
+        SHADE_GRAVEL_Z,
+        ROAD_Z,
+        WEAR_Z,
+        CRACK_Z,
+        PATCH_Z,
+        SHADE_ASPHALT_Z,
+        PAINT_Z,
+        SHADE_PAINT_Z,
+    ];
 
     #[test]
     fn on_a_relief_the_layers_keep_their_order_and_the_terrain_stays_under_the_road() {
         // Seen from above at points across the road and its verges, the topmost surface is
         // the one that belongs there: asphalt (or a patch, a crack, paint or a shadow on
-        // them) on the paved width, never the shoulder's gravel or grass; the verge's own
-        // flat band beside it, never the terrain under it; beyond the verge, no shadow
-        // hangs above the lower terrain.
+        // them) on the paved width, never the shoulder's gravel or grass, and every layer
+        // there exactly its own height above the one beneath; the markings on top of the
+        // asphalt wherever they are; the verge's own flat band beside it, never the
+        // terrain under it; beyond the verge, no shadow hangs above the lower terrain.
         // Long waves of a large amplitude, and short steep ones.
         let reliefs = [(8.0, 190.0), (2.0, 60.0)];
         for (name, (relief_m, relief_wavelength_m)) in
@@ -898,11 +955,29 @@ mod tests {
                     let lat = -half + 0.1 + (2.0 * half - 0.2) * f64::from(k) / 16.0;
                     let (x, y) = t.offset_point(s, lat);
                     let (z, v) = surfaces.top(x, y).expect("a surface over the road");
+                    // The drape's chords lie within centimetres of the field.
                     let ground = sc.ground_height(x, y);
                     assert!(
-                        (z - ground).abs() < 0.05,
+                        (z - ground).abs() < 0.1,
                         "{name} at {s:.1}/{lat:.2}: {z} over {ground}"
                     );
+                    // Every surface there lies its own height above the one beneath
+                    // it: all are the same surface, raised by their layers' heights.
+                    let stack: Vec<f64> = surfaces
+                        .over(x, y)
+                        .into_iter()
+                        .map(|(h, _)| h)
+                        .filter(|&h| h > z - 0.1)
+                        .collect();
+                    let low = stack.iter().copied().fold(f64::MAX, f64::min);
+                    let fits = LAYERS.iter().any(|&base| {
+                        stack.iter().all(|&h| {
+                            LAYERS
+                                .iter()
+                                .any(|&l| (h - low - f64::from(l - base)).abs() < 1e-4)
+                        })
+                    });
+                    assert!(fits, "{name} at {s:.1}/{lat:.2}: layers at {stack:?}");
                     let asphalt_like = v.color[2] >= 0.99 * v.color[0];
                     let ok =
                         v.material == PAINT_MATERIAL || (v.material != GRASS_NOISE && asphalt_like);
@@ -949,11 +1024,24 @@ mod tests {
                         }
                     }
                 }
-                s += 3.0;
+                s += 1.3;
+            }
+            // The markings are on top wherever they are: nothing covers the middle of
+            // any of their triangles.
+            let mut painted = 0;
+            for tri in triangles(&sc).filter(|t| t[0].material == PAINT_MATERIAL) {
+                let c =
+                    [0, 1].map(|k| tri.iter().map(|v| f64::from(v.position[k])).sum::<f64>() / 3.0);
+                let (_, v) = surfaces.top(c[0], c[1]).expect("a surface under the paint");
+                assert_eq!(
+                    v.material, PAINT_MATERIAL,
+                    "{name}: {v:?} over the marking's triangle {tri:?}"
+                );
+                painted += 1;
             }
             assert!(
-                paved > 5000 && verge > 2000 && beyond > 2000,
-                "{name}: {paved} paved, {verge} verge, {beyond} beyond points"
+                paved > 5000 && verge > 2000 && beyond > 2000 && painted > 1000,
+                "{name}: {paved} paved, {verge} verge, {beyond} beyond, {painted} painted points"
             );
         }
     }
