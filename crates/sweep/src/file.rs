@@ -111,6 +111,9 @@ pub struct SweepSpec {
     pub report: ReportScope,
 }
 
+/// (dotted field, value) pairs: a variant's, in axis order, or a section's leaves.
+type Overrides = Vec<(String, toml::Value)>;
+
 fn invalid(path: &Path, field: impl Into<String>, reason: impl Into<String>) -> SweepError {
     SweepError::Invalid {
         path: path.to_path_buf(),
@@ -121,7 +124,7 @@ fn invalid(path: &Path, field: impl Into<String>, reason: impl Into<String>) -> 
 
 /// Leaves of `table` as (dotted key, value); a leaf is a non-table value, or, with
 /// `arrays_are_leaves` false, anything but a table.
-fn flatten(prefix: &str, table: &toml::Table, out: &mut Vec<(String, toml::Value)>) {
+fn flatten(prefix: &str, table: &toml::Table, out: &mut Overrides) {
     for (k, v) in table {
         let key = if prefix.is_empty() {
             k.clone()
@@ -198,56 +201,78 @@ fn to_json(v: &toml::Value) -> serde_json::Value {
     serde_json::to_value(v).unwrap_or(serde_json::Value::Null)
 }
 
-impl SweepSpec {
-    /// Reads, checks and expands the sweep file `path`; `repo` is the folder holding
-    /// `assets/` (for presets).
-    pub fn load(path: &Path, repo: &Path) -> Result<Self> {
-        let text = lanekeep_imitation::fsutil::read_text(path, MAX_SWEEP_BYTES)?;
-        Self::parse(&text, path, repo)
-    }
+/// Reads the top-level `key` of `root` into `T` with serde; a value that does not read is
+/// refused, naming the field and saying what it `must` be.
+fn field<T: serde::de::DeserializeOwned>(
+    root: &toml::Table,
+    key: &str,
+    path: &Path,
+    must: &str,
+) -> Result<Option<T>> {
+    root.get(key)
+        .map(|v| v.clone().try_into().map_err(|_| invalid(path, key, must)))
+        .transpose()
+}
 
-    /// [`SweepSpec::load`] of `text`, which came from `path`.
-    pub fn parse(text: &str, path: &Path, repo: &Path) -> Result<Self> {
-        let root: toml::Table = text
-            .parse()
-            .map_err(|e| invalid(path, "(file)", format!("not valid TOML: {e}")))?;
-        for k in root.keys() {
-            if !TOP_LEVEL.contains(&k.as_str()) {
-                return Err(invalid(
-                    path,
-                    k,
-                    format!("unknown field (a sweep file has: {})", TOP_LEVEL.join(", ")),
-                ));
-            }
+/// Reads each element of the list `values` (the field `key`) into `T`, naming the element
+/// that does not read.
+fn elements<T: serde::de::DeserializeOwned>(
+    values: Vec<toml::Value>,
+    key: &str,
+    path: &Path,
+    must: &str,
+) -> Result<Vec<T>> {
+    values
+        .into_iter()
+        .enumerate()
+        .map(|(i, v)| {
+            v.try_into()
+                .map_err(|_| invalid(path, format!("{key}[{i}]"), must))
+        })
+        .collect()
+}
+
+/// The top level of a sweep file, read and checked: everything but the expansion of its
+/// sections into cells.
+struct Header {
+    name: String,
+    report: ReportScope,
+    /// The experiment the sweep starts from, its `algorithms` applied.
+    base: ExperimentConfig,
+    seeds: Vec<u64>,
+    set: Option<toml::Table>,
+    grid: Option<toml::Table>,
+    variants: Option<Vec<toml::Table>>,
+}
+
+impl Header {
+    fn read(root: &toml::Table, path: &Path, repo: &Path) -> Result<Self> {
+        if let Some(k) = root.keys().find(|k| !TOP_LEVEL.contains(&k.as_str())) {
+            return Err(invalid(
+                path,
+                k,
+                format!("unknown field (a sweep file has: {})", TOP_LEVEL.join(", ")),
+            ));
         }
-        let name = match root.get("name") {
+        let must_name = "must be a non-empty string (at most 200 characters)";
+        let name = match field::<String>(root, "name", path, must_name)? {
             None => path
                 .file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_else(|| "sweep".into()),
-            Some(toml::Value::String(s)) if !s.trim().is_empty() && s.len() <= 200 => s.clone(),
-            Some(_) => {
-                return Err(invalid(
-                    path,
-                    "name",
-                    "must be a non-empty string (at most 200 characters)",
-                ));
-            }
+            Some(s) if !s.trim().is_empty() && s.len() <= 200 => s,
+            Some(_) => return Err(invalid(path, "name", must_name)),
         };
-        let report = match root.get("report") {
-            None => ReportScope::Full,
-            Some(toml::Value::String(s)) if s == "full" => ReportScope::Full,
-            Some(toml::Value::String(s)) if s == "training" => ReportScope::Training,
-            Some(_) => {
-                return Err(invalid(
-                    path,
-                    "report",
-                    "must be \"full\" (everything) or \"training\" (the training side only)",
-                ));
-            }
-        };
-        let dir = path.parent().unwrap_or(Path::new("."));
-        let base = match (root.get("preset"), root.get("config")) {
+        let report = field(
+            root,
+            "report",
+            path,
+            "must be \"full\" (everything) or \"training\" (the training side only)",
+        )?
+        .unwrap_or_default();
+        let preset = field::<String>(root, "preset", path, "must be a string")?;
+        let config = field::<String>(root, "config", path, "must be a string (a path)")?;
+        let mut base = match (preset, config) {
             (Some(_), Some(_)) => {
                 return Err(invalid(
                     path,
@@ -263,40 +288,26 @@ impl SweepSpec {
                      or `config = \"file.toml\"`)",
                 ));
             }
-            (Some(toml::Value::String(p)), None) => ExperimentConfig::preset(p, repo)
+            (Some(p), None) => ExperimentConfig::preset(&p, repo)
                 .map_err(|e| invalid(path, "preset", e.to_string()))?,
-            (None, Some(toml::Value::String(c))) => {
-                let file = dir.join(c);
+            (None, Some(c)) => {
+                let file = path.parent().unwrap_or(Path::new(".")).join(c);
                 ExperimentConfig::load(&file).map_err(|e| invalid(path, "config", e.to_string()))?
             }
-            (Some(_), None) => return Err(invalid(path, "preset", "must be a string")),
-            (None, Some(_)) => return Err(invalid(path, "config", "must be a string (a path)")),
         };
-        let seeds: Vec<u64> = match root.get("seeds") {
-            Some(toml::Value::Array(a)) if !a.is_empty() => a
-                .iter()
-                .enumerate()
-                .map(|(i, v)| match v {
-                    toml::Value::Integer(n) if *n >= 0 => Ok(*n as u64),
-                    _ => Err(invalid(
-                        path,
-                        format!("seeds[{i}]"),
-                        "must be a non-negative integer",
-                    )),
-                })
-                .collect::<Result<_>>()?,
-            Some(toml::Value::Array(_)) => {
-                return Err(invalid(path, "seeds", "is empty: list at least one seed"));
-            }
-            Some(_) => return Err(invalid(path, "seeds", "must be a list of integers")),
-            None => {
-                return Err(invalid(
-                    path,
-                    "seeds",
-                    "missing: list the seeds, e.g. seeds = [1, 2, 3]",
-                ));
-            }
+        let Some(seeds) =
+            field::<Vec<toml::Value>>(root, "seeds", path, "must be a list of integers")?
+        else {
+            return Err(invalid(
+                path,
+                "seeds",
+                "missing: list the seeds, e.g. seeds = [1, 2, 3]",
+            ));
         };
+        let seeds: Vec<u64> = elements(seeds, "seeds", path, "must be a non-negative integer")?;
+        if seeds.is_empty() {
+            return Err(invalid(path, "seeds", "is empty: list at least one seed"));
+        }
         if seeds.len() > MAX_SEEDS {
             return Err(invalid(
                 path,
@@ -304,21 +315,15 @@ impl SweepSpec {
                 format!("{} seeds: at most {MAX_SEEDS}", seeds.len()),
             ));
         }
-        for (i, s) in seeds.iter().enumerate() {
-            if seeds[..i].contains(s) {
-                return Err(invalid(
-                    path,
-                    format!("seeds[{i}]"),
-                    format!("{s} is listed twice"),
-                ));
-            }
+        if let Some(i) = (0..seeds.len()).find(|&i| seeds[..i].contains(&seeds[i])) {
+            return Err(invalid(
+                path,
+                format!("seeds[{i}]"),
+                format!("{} is listed twice", seeds[i]),
+            ));
         }
-        let mut base = base;
-        if let Some(v) = root.get("algorithms") {
-            let list: Vec<String> = v
-                .clone()
-                .try_into()
-                .map_err(|_| invalid(path, "algorithms", "must be a list of algorithm names"))?;
+        let must_algorithms = "must be a list of algorithm names";
+        if let Some(list) = field::<Vec<String>>(root, "algorithms", path, must_algorithms)? {
             base.algorithms = list
                 .iter()
                 .map(|s| {
@@ -338,52 +343,231 @@ impl SweepSpec {
                 })
                 .collect::<Result<_>>()?;
         }
-        let base_table: toml::Table = toml::Table::try_from(&base)
-            .map_err(|e| invalid(path, "(experiment)", format!("cannot represent it: {e}")))?;
-
-        let section = |key: &str| -> Result<Option<toml::Table>> {
-            match root.get(key) {
-                None => Ok(None),
-                Some(toml::Value::Table(t)) => Ok(Some(t.clone())),
-                Some(_) => Err(invalid(path, key, "must be a section of fields")),
-            }
+        let section =
+            |key: &str| field::<toml::Table>(root, key, path, "must be a section of fields");
+        let (set, grid) = (section("set")?, section("grid")?);
+        let variants = match field::<Vec<toml::Value>>(
+            root,
+            "variants",
+            path,
+            "must be a list of tables ([[variants]])",
+        )? {
+            Some(list) => Some(elements(
+                list,
+                "variants",
+                path,
+                "must be a table of fields",
+            )?),
+            None => None,
         };
-        let check_field = |section: &str, field: &str| -> Result<()> {
-            let top = field.split('.').next().unwrap_or(field);
-            if let Some((_, why)) = OWN_FIELDS.iter().find(|(f, _)| *f == top) {
+        Ok(Self {
+            name,
+            report,
+            base,
+            seeds,
+            set,
+            grid,
+            variants,
+        })
+    }
+}
+
+/// Checks one swept or set field and its values against the experiment they change.
+struct Fields<'a> {
+    path: &'a Path,
+    base: &'a toml::Table,
+    name: &'a str,
+    seed: u64,
+}
+
+impl Fields<'_> {
+    /// `field` (under `section`) is one a sweep may change.
+    fn sweepable(&self, section: &str, field: &str) -> Result<()> {
+        let top = field.split('.').next().unwrap_or(field);
+        match OWN_FIELDS.iter().find(|(f, _)| *f == top) {
+            Some((_, why)) => Err(invalid(
+                self.path,
+                format!("{section}.{field}"),
+                format!("cannot be swept: {why}"),
+            )),
+            None => Ok(()),
+        }
+    }
+
+    /// `field = value` alone makes a valid experiment (so that an error names it, as `key`).
+    fn valid(&self, key: String, field: &str, value: &toml::Value) -> Result<()> {
+        apply(
+            self.base,
+            &[(field.to_string(), value.clone())],
+            self.name,
+            self.seed,
+            self.path,
+        )
+        .map(|_| ())
+        .map_err(|reason| invalid(self.path, key, reason))
+    }
+}
+
+/// The variants of a `[grid]`: every combination of its axes' values, the last axis
+/// fastest; and the axes.
+fn expand_grid(
+    grid: &toml::Table,
+    fixed: &[(String, toml::Value)],
+    cells_per_variant: usize,
+    check: &Fields,
+) -> Result<(Vec<Axis>, Vec<Overrides>)> {
+    let path = check.path;
+    let mut leaves = Vec::new();
+    flatten("", grid, &mut leaves);
+    if leaves.is_empty() {
+        return Err(invalid(path, "grid", "is empty: give at least one axis"));
+    }
+    let mut axes = Vec::new();
+    let mut variants: Vec<Overrides> = vec![Vec::new()];
+    for (f, v) in leaves {
+        check.sweepable("grid", &f)?;
+        if fixed.iter().any(|(g, _)| *g == f) {
+            return Err(invalid(path, format!("grid.{f}"), "is also in [set]"));
+        }
+        let toml::Value::Array(values) = v else {
+            return Err(invalid(
+                path,
+                format!("grid.{f}"),
+                "must be a list of the values to try",
+            ));
+        };
+        if values.is_empty() {
+            return Err(invalid(
+                path,
+                format!("grid.{f}"),
+                "is an empty axis: give at least one value",
+            ));
+        }
+        for (i, x) in values.iter().enumerate() {
+            if values[..i].contains(x) {
                 return Err(invalid(
                     path,
-                    format!("{section}.{field}"),
-                    format!("cannot be swept: {why}"),
+                    format!("grid.{f}"),
+                    format!("lists {} twice", show(x)),
                 ));
             }
-            Ok(())
-        };
-        // Each override alone must make a valid experiment, so that an error names it.
-        let check_value = |key: String, field: &str, value: &toml::Value| -> Result<()> {
-            apply(
-                &base_table,
-                &[(field.to_string(), value.clone())],
-                &name,
-                seeds[0],
+            check.valid(format!("grid.{f}[{i}]"), &f, x)?;
+        }
+        axes.push(Axis {
+            field: f.clone(),
+            values: values.iter().map(to_json).collect(),
+        });
+        let f = &f;
+        variants = variants
+            .into_iter()
+            .flat_map(|v| {
+                values.iter().map(move |x| {
+                    let mut v = v.clone();
+                    v.push((f.clone(), x.clone()));
+                    v
+                })
+            })
+            .collect();
+        if variants.len() * cells_per_variant > MAX_CELLS {
+            return Err(invalid(
                 path,
-            )
-            .map(|_| ())
-            .map_err(|reason| invalid(path, key, reason))
+                "grid",
+                format!("more than {MAX_CELLS} cells"),
+            ));
+        }
+    }
+    Ok((axes, variants))
+}
+
+/// The variants of a `[[variants]]` list, each checked.
+fn expand_variants(
+    list: &[toml::Table],
+    fixed: &[(String, toml::Value)],
+    cells_per_variant: usize,
+    check: &Fields,
+) -> Result<Vec<Overrides>> {
+    let path = check.path;
+    if list.is_empty() {
+        return Err(invalid(
+            path,
+            "variants",
+            "is empty: give at least one variant",
+        ));
+    }
+    let mut variants: Vec<Overrides> = Vec::new();
+    for (i, t) in list.iter().enumerate() {
+        let mut leaves = Vec::new();
+        flatten("", t, &mut leaves);
+        for (f, x) in &leaves {
+            check.sweepable(&format!("variants[{i}]"), f)?;
+            if fixed.iter().any(|(g, _)| g == f) {
+                return Err(invalid(
+                    path,
+                    format!("variants[{i}].{f}"),
+                    "is also in [set]",
+                ));
+            }
+            check.valid(format!("variants[{i}].{f}"), f, x)?;
+        }
+        if variants.contains(&leaves) {
+            return Err(invalid(
+                path,
+                format!("variants[{i}]"),
+                "repeats an earlier variant",
+            ));
+        }
+        variants.push(leaves);
+    }
+    if variants.len() * cells_per_variant > MAX_CELLS {
+        return Err(invalid(
+            path,
+            "variants",
+            format!("more than {MAX_CELLS} cells"),
+        ));
+    }
+    Ok(variants)
+}
+
+impl SweepSpec {
+    /// Reads, checks and expands the sweep file `path`; `repo` is the folder holding
+    /// `assets/` (for presets).
+    pub fn load(path: &Path, repo: &Path) -> Result<Self> {
+        let text = lanekeep_imitation::fsutil::read_text(path, MAX_SWEEP_BYTES)?;
+        Self::parse(&text, path, repo)
+    }
+
+    /// [`SweepSpec::load`] of `text`, which came from `path`.
+    pub fn parse(text: &str, path: &Path, repo: &Path) -> Result<Self> {
+        let root: toml::Table = text
+            .parse()
+            .map_err(|e| invalid(path, "(file)", format!("not valid TOML: {e}")))?;
+        let Header {
+            name,
+            report,
+            base,
+            seeds,
+            set,
+            grid,
+            variants,
+        } = Header::read(&root, path, repo)?;
+        let base_table: toml::Table = toml::Table::try_from(&base)
+            .map_err(|e| invalid(path, "(experiment)", format!("cannot represent it: {e}")))?;
+        let check = Fields {
+            path,
+            base: &base_table,
+            name: &name,
+            seed: seeds[0],
         };
 
         let mut fixed = Vec::new();
-        if let Some(t) = section("set")? {
-            flatten("", &t, &mut fixed);
+        if let Some(t) = &set {
+            flatten("", t, &mut fixed);
             for (f, v) in &fixed {
-                check_field("set", f)?;
-                check_value(format!("set.{f}"), f, v)?;
+                check.sweepable("set", f)?;
+                check.valid(format!("set.{f}"), f, v)?;
             }
         }
-
-        let mut axes = Vec::new();
-        let mut variants: Vec<Vec<(String, toml::Value)>> = Vec::new();
-        match (section("grid")?, root.get("variants")) {
+        let (axes, variants) = match (&grid, &variants) {
             (Some(_), Some(_)) => {
                 return Err(invalid(
                     path,
@@ -391,127 +575,15 @@ impl SweepSpec {
                     "give `[grid]` or `[[variants]]`, not both",
                 ));
             }
-            (Some(grid), None) => {
-                let mut leaves = Vec::new();
-                flatten("", &grid, &mut leaves);
-                if leaves.is_empty() {
-                    return Err(invalid(path, "grid", "is empty: give at least one axis"));
-                }
-                let mut tomls = Vec::new();
-                for (f, v) in leaves {
-                    check_field("grid", &f)?;
-                    if fixed.iter().any(|(g, _)| *g == f) {
-                        return Err(invalid(path, format!("grid.{f}"), "is also in [set]"));
-                    }
-                    let toml::Value::Array(values) = v else {
-                        return Err(invalid(
-                            path,
-                            format!("grid.{f}"),
-                            "must be a list of the values to try",
-                        ));
-                    };
-                    if values.is_empty() {
-                        return Err(invalid(
-                            path,
-                            format!("grid.{f}"),
-                            "is an empty axis: give at least one value",
-                        ));
-                    }
-                    for (i, x) in values.iter().enumerate() {
-                        if values[..i].contains(x) {
-                            return Err(invalid(
-                                path,
-                                format!("grid.{f}"),
-                                format!("lists {} twice", show(x)),
-                            ));
-                        }
-                        check_value(format!("grid.{f}[{i}]"), &f, x)?;
-                    }
-                    axes.push(Axis {
-                        field: f.clone(),
-                        values: values.iter().map(to_json).collect(),
-                    });
-                    tomls.push((f, values));
-                }
-                // Every combination, the last axis fastest.
-                variants.push(Vec::new());
-                for (f, values) in &tomls {
-                    variants = variants
-                        .into_iter()
-                        .flat_map(|v| {
-                            values.iter().map(move |x| {
-                                let mut v = v.clone();
-                                v.push((f.clone(), x.clone()));
-                                v
-                            })
-                        })
-                        .collect();
-                    if variants.len() * seeds.len() > MAX_CELLS {
-                        return Err(invalid(
-                            path,
-                            "grid",
-                            format!("more than {MAX_CELLS} cells"),
-                        ));
-                    }
-                }
-            }
-            (None, Some(toml::Value::Array(list))) => {
-                if list.is_empty() {
-                    return Err(invalid(
-                        path,
-                        "variants",
-                        "is empty: give at least one variant",
-                    ));
-                }
-                for (i, v) in list.iter().enumerate() {
-                    let toml::Value::Table(t) = v else {
-                        return Err(invalid(
-                            path,
-                            format!("variants[{i}]"),
-                            "must be a table of fields",
-                        ));
-                    };
-                    let mut leaves = Vec::new();
-                    flatten("", t, &mut leaves);
-                    for (f, x) in &leaves {
-                        check_field(&format!("variants[{i}]"), f)?;
-                        if fixed.iter().any(|(g, _)| g == f) {
-                            return Err(invalid(
-                                path,
-                                format!("variants[{i}].{f}"),
-                                "is also in [set]",
-                            ));
-                        }
-                        check_value(format!("variants[{i}].{f}"), f, x)?;
-                    }
-                    if variants.contains(&leaves) {
-                        return Err(invalid(
-                            path,
-                            format!("variants[{i}]"),
-                            "repeats an earlier variant",
-                        ));
-                    }
-                    variants.push(leaves);
-                }
-                if variants.len() * seeds.len() > MAX_CELLS {
-                    return Err(invalid(
-                        path,
-                        "variants",
-                        format!("more than {MAX_CELLS} cells"),
-                    ));
-                }
-            }
-            (None, Some(_)) => {
-                return Err(invalid(
-                    path,
-                    "variants",
-                    "must be a list of tables ([[variants]])",
-                ));
-            }
-            (None, None) => variants.push(Vec::new()),
-        }
+            (Some(grid), None) => expand_grid(grid, &fixed, seeds.len(), &check)?,
+            (None, Some(list)) => (
+                Vec::new(),
+                expand_variants(list, &fixed, seeds.len(), &check)?,
+            ),
+            (None, None) => (Vec::new(), vec![Vec::new()]),
+        };
 
-        let mut labels = Vec::new();
+        let mut out = Vec::new();
         let mut configs = Vec::new();
         let mut checked: Vec<Vec<PathBuf>> = Vec::new();
         for v in &variants {
@@ -560,12 +632,10 @@ impl SweepSpec {
                 })?;
             }
             configs.push(row);
-            labels.push((
+            out.push(Variant {
                 label,
-                v.iter()
-                    .map(|(f, x)| (f.clone(), to_json(x)))
-                    .collect::<Vec<_>>(),
-            ));
+                overrides: v.iter().map(|(f, x)| (f.clone(), to_json(x))).collect(),
+            });
         }
         Ok(Self {
             path: path.to_path_buf(),
@@ -573,10 +643,7 @@ impl SweepSpec {
             name,
             seeds,
             axes,
-            variants: labels
-                .into_iter()
-                .map(|(label, overrides)| Variant { label, overrides })
-                .collect(),
+            variants: out,
             configs,
             report,
         })

@@ -240,6 +240,49 @@ fn bad_sweep_files_are_refused_naming_the_file_and_the_field() {
         "twice",
     );
     refused("nobase", "seeds = [1]\n", "preset", "missing");
+    // Each top-level field is read into its type, and a value that does not read is named.
+    refused(
+        "negseed",
+        "preset = \"tiny\"\nseeds = [1, -2]\n",
+        "seeds[1]",
+        "non-negative integer",
+    );
+    refused(
+        "seedlist",
+        "preset = \"tiny\"\nseeds = 3\n",
+        "seeds",
+        "list of integers",
+    );
+    refused(
+        "noname",
+        &format!("{ok}name = 5\n"),
+        "name",
+        "non-empty string",
+    );
+    refused(
+        "presetint",
+        "preset = 5\nseeds = [1]\n",
+        "preset",
+        "must be a string",
+    );
+    refused(
+        "variantint",
+        &format!("{ok}variants = [1]\n"),
+        "variants[0]",
+        "table of fields",
+    );
+    refused(
+        "algolist",
+        &format!("{ok}algorithms = \"naive\"\n"),
+        "algorithms",
+        "list of algorithm names",
+    );
+    refused(
+        "setvalue",
+        &format!("{ok}set = 3\n"),
+        "set",
+        "section of fields",
+    );
     refused(
         "nopreset",
         "preset = \"huge\"\nseeds = [1]\n",
