@@ -6,12 +6,14 @@ use lanekeep_track::Track;
 use wgpu::util::DeviceExt;
 
 use crate::camera::{CameraConfig, CameraPose, Mat4};
+use crate::config::{SceneConfig, World, sun_direction};
 use crate::error::{RenderError, Result};
 use crate::frustum::Frustum;
+use crate::mesh::{SKY, Vertex};
 use crate::order::{REVERSED_CLEAR_DEPTH, reverse_triangles, reversed_range};
 use crate::preprocess::{Image, box_downsample};
-use crate::scene::{SKY, Scene, SceneConfig, Vertex, build_scene_seen_from, sun_direction};
-use crate::world::World;
+use crate::scene::Scene;
+use crate::world::build_scene_seen_from;
 
 /// Which graphics API to render with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]

@@ -19,29 +19,34 @@
 //! The crate depends on `track` only: callers turn a car pose into a [`CameraPose`].
 
 pub mod camera;
+mod clean;
+mod config;
 mod drape;
 pub mod error;
 pub mod frustum;
 mod gpu;
+mod mesh;
 pub mod order;
 mod pavement;
 pub mod preprocess;
 mod props;
 mod relief;
 pub mod run_out;
-pub mod scene;
+mod scene;
 mod shadow;
 mod terrain;
+mod varied;
 mod world;
 
 pub use camera::{CameraConfig, CameraPose, Mat4, project_to_pixel};
+pub use config::{
+    DEFAULT_RELIEF_M, DEFAULT_RELIEF_WAVELENGTH_M, MAX_RELIEF_M, SceneConfig, World, sun_direction,
+};
 pub use error::{RenderError, Result};
 pub use frustum::Frustum;
 pub use gpu::{Backend, Drawing, Renderer, Shading};
+pub use mesh::{Mesh, PAINT_HEIGHT_M, SKY, Vertex};
 pub use preprocess::{Image, box_downsample, crop_below_horizon, preprocess, resize};
 pub use run_out::run_out_length;
-pub use scene::{
-    Chunk, DEFAULT_RELIEF_M, GROUP_TRIANGLES, Group, MAX_RELIEF_M, PAINT_HEIGHT_M, Scene,
-    SceneConfig, build_scene, build_scene_seen_from,
-};
-pub use world::World;
+pub use scene::{Chunk, GROUP_TRIANGLES, Group, Scene};
+pub use world::{build_scene, build_scene_seen_from};

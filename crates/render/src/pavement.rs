@@ -3,7 +3,7 @@
 //! patches and sealed cracks, polished wheel tracks, and gravel shoulders and verges that
 //! change in width and colour. All seeded, all functions of the arc length.
 
-use crate::scene::Mix;
+use crate::mesh::Mix;
 use crate::terrain::noise1;
 
 /// One patch of the road surface: arc lengths, lateral offsets (ascending), colour factor.

@@ -4,7 +4,7 @@
 
 use lanekeep_track::Track;
 
-use crate::scene::Mix;
+use crate::mesh::Mix;
 use crate::terrain::{FLOOR_M, RoadIndex, Terrain, noise1};
 
 /// Objects this near the paved edge cast shadows (the ones that can reach the road and

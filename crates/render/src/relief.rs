@@ -28,7 +28,7 @@ use std::f64::consts::TAU;
 use std::fmt;
 
 use crate::camera::CameraPose;
-use crate::scene::Mix;
+use crate::mesh::Mix;
 use crate::terrain::{CELL_M, FADE_M, RoadIndex, smooth};
 
 /// The field's waves: (weight, wavelength as a multiple of the shortest); the weights sum
