@@ -3,11 +3,9 @@
 //! is refused with the file, the field and the reason named, and nothing already there is
 //! touched.
 
-mod common;
-
 use std::path::Path;
 
-use common::{fails, ok, tmp};
+use crate::common::{self, fails, ok, tmp};
 
 const TRACK: &str = "tests/fixtures/short_straight.toml";
 

@@ -1,11 +1,9 @@
 //! End-to-end tests of the `lanekeep` binary.
 
-mod common;
-
 use std::path::Path;
 use std::process::Output;
 
-use common::{lanekeep, ok, spawn, tmp};
+use crate::common::{lanekeep, ok, spawn, tmp};
 
 fn drive(out: &Path, jobs: &str) -> serde_json::Value {
     let o = out.to_str().unwrap();

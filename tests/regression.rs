@@ -14,7 +14,7 @@
 //! track, and says that it did so.
 //!
 //! Re-bless deliberately, after a change that is meant to move the results:
-//! `LANEKEEP_BLESS=1 cargo test --test regression` (review the diff of tests/golden/).
+//! `LANEKEEP_BLESS=1 cargo test --test tests regression::` (review the diff of tests/golden/).
 //! Where this platform's tables moved, that removes the other platforms' sets, which
 //! are stale and cannot be re-blessed from here. `LANEKEEP_BLESS=add` adds this
 //! platform's set to a tree whose results did not move and keeps the others
@@ -133,7 +133,7 @@ fn tiny_experiment_distance_tables_match_the_goldens() {
     assert!(
         report.is_empty(),
         "distance tables differ from {} ({tol:?}):\n{report}\
-         If the change is intended, re-bless with LANEKEEP_BLESS=1 cargo test --test regression",
+         If the change is intended, re-bless with LANEKEEP_BLESS=1 cargo test --test tests regression::",
         set.dir.display()
     );
     let _ = std::fs::remove_dir_all(&out);

@@ -3,12 +3,10 @@
 //! for wall times, run alone, run here with two jobs at a time, killed and run again, and
 //! submitted to a real Slurm as job arrays.
 
-mod common;
-
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use common::{fails, lanekeep, ok, spawn, tmp};
+use crate::common::{fails, lanekeep, ok, spawn, tmp};
 
 const SWEEP: &str = r#"
 name = "tiny-lambda"

@@ -1,7 +1,5 @@
 //! Helpers shared by the binary's end-to-end tests.
 
-#![allow(dead_code, reason = "each test binary uses its own subset")]
-
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
