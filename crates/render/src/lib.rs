@@ -13,7 +13,7 @@
 //!
 //! It runs headless with no display and no GPU, on Mesa's software rasterizers (Vulkan
 //! lavapipe or GL llvmpipe through EGL), and on a GPU where one exists; [`Backend`] picks
-//! or forces the API. [`preprocess`] is the thesis's figure 3.4 pipeline on a full frame
+//! or forces the API. [`preprocess()`] is the thesis's figure 3.4 pipeline on a full frame
 //! (crop above the horizon, resize to 66x200), against which the direct path is tested.
 //!
 //! The crate depends on `track` only: callers turn a car pose into a [`CameraPose`].

@@ -173,7 +173,7 @@ impl Scene {
 
     /// The index ranges to draw for one view, in order, into `out` (cleared first):
     /// without `view`, every chunk [`Scene::visible`] gives, whole; with it, only their
-    /// groups that reach into the view volume, ranges of one chunk at most [`JOIN_GAP`]
+    /// groups that reach into the view volume, ranges of one chunk at most `JOIN_GAP`
     /// indices apart joined into one (with the triangles between, which the view clips
     /// away). Either way
     /// the triangles that can reach the image are drawn, in the same order.

@@ -13,7 +13,7 @@ use crate::scene::Scene;
 use crate::varied::build_varied;
 
 /// Builds the scene of `track`, seen by a camera whose far plane is `far_m` away: the road
-/// goes on past the target for that far where it can ([`run_out_length`]), so that no view
+/// goes on past the target for that far where it can ([`crate::run_out_length`]), so that no view
 /// from the route sees it end.
 pub fn build_scene(track: &Track, cfg: &SceneConfig, far_m: f64) -> Scene {
     build_scene_seen_from(track, cfg, far_m, f64::INFINITY)

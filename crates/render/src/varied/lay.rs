@@ -16,6 +16,7 @@ pub(super) const PAINT_MATERIAL: f32 = 3.0;
 
 /// Outer edge of the verge band beyond the paved edge, metres.
 pub(super) const VERGE_M: f64 = 6.5;
+
 /// The height `f(x, y)` added to a vertex at (x, y) (0 on flat ground).
 pub(super) type Lift<'a> = &'a dyn Fn(f64, f64) -> f64;
 
